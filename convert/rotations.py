@@ -25,10 +25,11 @@ Spaces:
 
 from __future__ import annotations
 
-import warnings
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from convert.parallel import thread_map
 
 # Maps a Z-up right-handed frame (x, y, z) onto a Y-up right-handed one: (x, z, -y).
 R_ZUP_TO_YUP = np.array([[1.0, 0.0, 0.0],
@@ -101,23 +102,175 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
 
 # ------------------------------------------------------------ solver helpers
 #
-# Vectors are (..., 3) and matrices (..., 3, 3) with matching leading shapes;
-# every helper works on all leading dimensions at once (frames, joints, ...).
+# Two layouts, one set of formulas.  The public helpers take vectors (..., 3)
+# and quaternions (..., 4), components last, with matching leading shapes.
+# Their kernels, the ``c_*`` functions, take the components *first*: vectors
+# (3, ...), quaternions (4, ...) as rows x, y, z(, w), so that for a long take
+# every component is one contiguous array and each formula is a handful of
+# whole-array operations (several times faster than on interleaved
+# components).  The solvers keep whole takes in that layout; a constant such as
+# a rest direction is given as (3, 1) so that it broadcasts over frames.
+
+def _first(a: np.ndarray) -> np.ndarray:
+    """(..., k) -> (k, ...) view, float64."""
+    return np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+
+
+def _last(a: np.ndarray) -> np.ndarray:
+    """(k, ...) -> (..., k) view."""
+    return np.moveaxis(a, 0, -1)
+
+
+def c_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products of component-first vectors (3, ...) -> (...)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def c_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of component-first vectors (3, ...) -> (3, ...)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+
+
+def c_normalize(v: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """(3, ...) -> (unit vectors, (...) norms); a vector shorter than ``eps`` stays zero."""
+    norm = np.sqrt(c_dot(v, v))
+    return v / np.where(norm > eps, norm, np.inf), norm
+
+
+def c_quat_multiply(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Hamilton product of component-first xyzw quaternions (4, ...): B followed by A."""
+    x1, y1, z1, w1 = A
+    x2, y2, z2, w2 = B
+    return np.stack(np.broadcast_arrays(w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                                        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+                                        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2))
+
+
+def c_quat_inverse(Q: np.ndarray) -> np.ndarray:
+    """Inverse (conjugate) of unit component-first quaternions (4, ...)."""
+    out = -Q
+    out[3] = Q[3]
+    return out
+
+
+def c_quat_apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Unit component-first quaternions (4, ...) applied to vectors (3, ...)."""
+    q, w = Q[:3], Q[3]
+    t = 2.0 * c_cross(q, v)
+    return v + w * t + c_cross(q, t)
+
+
+def c_quat_from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+    """(4, ...) rotation by ``angle_rad`` (...) about unit ``axis`` (3, ...)."""
+    half = 0.5 * np.asarray(angle_rad, dtype=np.float64)
+    s = np.sin(half)
+    return np.stack(np.broadcast_arrays(axis[0] * s, axis[1] * s, axis[2] * s, np.cos(half)))
+
+
+def c_swing_quat(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(4, ...) minimal rotation taking the direction of ``u`` onto that of ``v`` (both (3, ...)).
+
+    Opposite vectors (where the axis ``u x v`` is undefined) get a half turn
+    about an axis perpendicular to ``u``; a zero vector gives the identity.
+    """
+    u, _ = c_normalize(np.asarray(u, dtype=np.float64))
+    v, _ = c_normalize(np.asarray(v, dtype=np.float64))
+    u, v = np.broadcast_arrays(u, v)
+    # (u x v, 1 + u.v) is twice cos(angle/2) times the rotation's quaternion.
+    Q = np.empty((4,) + u.shape[1:])
+    Q[:3] = c_cross(u, v)
+    Q[3] = 1.0 + c_dot(u, v)
+    norm = np.sqrt(Q[0] * Q[0] + Q[1] * Q[1] + Q[2] * Q[2] + Q[3] * Q[3])
+    small = norm < 1e-9
+    if np.any(small):
+        u_s, v_s = u[:, small], v[:, small]
+        opposite = np.any(u_s != 0, axis=0) & np.any(v_s != 0, axis=0)
+        fix = np.tile(np.array([0.0, 0.0, 0.0, 1.0])[:, None], (1, u_s.shape[1]))
+        if np.any(opposite):
+            # Any axis perpendicular to u: cross with the coordinate axis least aligned with it.
+            least = np.eye(3)[np.argmin(np.abs(u_s[:, opposite]), axis=0)].T
+            fix[:3, opposite] = c_normalize(c_cross(u_s[:, opposite], least))[0]
+            fix[3, opposite] = 0.0
+        Q[:, small] = fix
+        norm = np.where(small, 1.0, norm)
+    return Q / norm
+
+
+def c_quat_continuous(Q: np.ndarray) -> np.ndarray:
+    """Component-first (4, frames, ...) with signs continuous along the frames axis (1)."""
+    if Q.shape[1] < 2:
+        return Q.copy()
+    dots = Q[0, 1:] * Q[0, :-1] + Q[1, 1:] * Q[1, :-1] + Q[2, 1:] * Q[2, :-1] + Q[3, 1:] * Q[3, :-1]
+    flip = np.concatenate([np.zeros((1,) + dots.shape[1:], bool), dots < 0])
+    # The sign of frame t is the parity of the sign changes up to t.
+    negative = np.logical_xor.accumulate(flip, axis=0)
+    return np.where(negative, -Q, Q)
+
+
+def _axes(order: str) -> tuple[int, int, int, float]:
+    """Axis indices (i, j, k) of a three-axis order and its parity: +1 cyclic (XYZ, YZX, ZXY), else -1."""
+    order = order.upper()
+    if len(order) != 3 or set(order) != set("XYZ"):
+        raise ValueError(f"continuous Euler needs three distinct axes, got {order!r}")
+    i, j, k = ("XYZ".index(a) for a in order)
+    return i, j, k, (1.0 if (j - i) % 3 == 1 else -1.0)
+
+
+def _c_matrix_element(Q: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Element R[a, b] of the rotation of component-first quaternions (4, ...), times |Q|^2."""
+    w = Q[3]
+    if a == b:
+        c, d = (n for n in range(3) if n != a)
+        return w * w + Q[a] * Q[a] - Q[c] * Q[c] - Q[d] * Q[d]
+    c = 3 - a - b
+    sign = 1.0 if (b - a) % 3 == 1 else -1.0
+    return 2.0 * (Q[a] * Q[b] - sign * Q[c] * w)
+
+
+def c_quat_to_matrix(Q: np.ndarray) -> np.ndarray:
+    """Unit component-first quaternions (4, ...) -> rotation matrices (3, 3, ...), element [a, b] first."""
+    return np.stack([np.stack(np.broadcast_arrays(*(_c_matrix_element(Q, a, b) for b in range(3))))
+                     for a in range(3)])
+
+
+def c_quat_to_euler_deg(Q: np.ndarray, order: str) -> np.ndarray:
+    """(4, ...) xyzw -> (3, ...) degrees in BVH channel ``order`` (intrinsic), as scipy gives them.
+
+    For order (i, j, k) with parity s the rotation is R_i(a) R_j(b) R_k(c), so
+    R[i, k] = s sin b, and a, c come from the rest of row i and column k.  At
+    gimbal lock (cos b = 0) only a + s c is defined: c = 0 and a takes the
+    whole turn, as scipy does.  The quaternions need not be normalised.
+    """
+    i, j, k, s = _axes(order)
+    R_ik = _c_matrix_element(Q, i, k)
+    R_ii = _c_matrix_element(Q, i, i)
+    R_ij = _c_matrix_element(Q, i, j)
+    cos_b = np.hypot(R_ii, R_ij)
+    E = np.empty((3,) + np.shape(R_ik))
+    E[0] = np.arctan2(-s * _c_matrix_element(Q, j, k), _c_matrix_element(Q, k, k))
+    E[1] = np.arctan2(s * R_ik, cos_b)
+    E[2] = np.arctan2(-s * R_ij, R_ii)
+    lock = cos_b <= 1e-7 * np.abs(R_ik)
+    if np.any(lock):
+        Q_lock = Q[:, lock]
+        E[0][lock] = np.arctan2(s * _c_matrix_element(Q_lock, k, j), _c_matrix_element(Q_lock, j, j))
+        E[2][lock] = 0.0
+    return np.degrees(E, out=E)
+
 
 def normalize(v: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) -> (unit vectors, (...,) norms); a vector shorter than ``eps`` stays zero."""
-    norm = np.linalg.norm(v, axis=-1)
-    return v / np.where(norm > eps, norm, np.inf)[..., None], norm
+    unit, norm = c_normalize(_first(v), eps)
+    return _last(unit), norm
 
 
 def quat_multiply(Q1: np.ndarray, Q2: np.ndarray) -> np.ndarray:
     """Hamilton product of xyzw quaternions (..., 4): the rotation Q2 followed by Q1."""
-    x1, y1, z1, w1 = np.moveaxis(np.asarray(Q1, dtype=np.float64), -1, 0)
-    x2, y2, z2, w2 = np.moveaxis(np.asarray(Q2, dtype=np.float64), -1, 0)
-    return np.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                     w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2], axis=-1)
+    Q1, Q2 = np.broadcast_arrays(np.asarray(Q1, dtype=np.float64), np.asarray(Q2, dtype=np.float64))
+    return _last(c_quat_multiply(_first(Q1), _first(Q2)))
 
 
 def quat_inverse(Q: np.ndarray) -> np.ndarray:
@@ -128,40 +281,24 @@ def quat_inverse(Q: np.ndarray) -> np.ndarray:
 def quat_apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Unit xyzw quaternions (..., 4) applied to vectors (..., 3): R(Q) @ v."""
     Q = np.asarray(Q, dtype=np.float64)
-    q, w = Q[..., :3], Q[..., 3:]
-    t = 2.0 * np.cross(q, v)
-    return v + w * t + np.cross(q, t)
+    v = np.asarray(v, dtype=np.float64)
+    lead = np.broadcast_shapes(Q.shape[:-1], v.shape[:-1])
+    Q, v = np.broadcast_to(Q, lead + (4,)), np.broadcast_to(v, lead + (3,))
+    return _last(c_quat_apply(_first(Q), _first(v)))
 
 
 def quat_from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
     """xyzw (..., 4) of the rotation by ``angle_rad`` (...,) about unit ``axis`` (..., 3)."""
-    half = 0.5 * np.asarray(angle_rad, dtype=np.float64)
-    return np.concatenate([axis * np.sin(half)[..., None], np.cos(half)[..., None]], axis=-1)
+    return _last(c_quat_from_axis_angle(_first(axis), angle_rad))
 
 
 def swing_quat(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """xyzw (..., 4) of the minimal rotation taking the direction of ``u`` onto that of ``v``.
 
-    ``u`` and ``v`` broadcast against each other; the axis is ``u x v``.  For
-    opposite vectors (where that axis is undefined) a half turn about an axis
-    perpendicular to ``u``; a zero vector gives the identity.
+    ``u`` and ``v`` broadcast against each other (see :func:`c_swing_quat`).
     """
-    u, _ = normalize(np.asarray(u, dtype=np.float64))
-    v, _ = normalize(np.asarray(v, dtype=np.float64))
-    u, v = np.broadcast_arrays(u, v)
-    # (u x v, 1 + u.v) is twice cos(angle/2) times the rotation's quaternion.
-    Q = np.concatenate([np.cross(u, v), 1.0 + np.sum(u * v, axis=-1)[..., None]], axis=-1)
-    norm = np.linalg.norm(Q, axis=-1)
-    opposite = (norm < 1e-9) & np.any(u != 0, axis=-1) & np.any(v != 0, axis=-1)
-    if np.any(opposite):
-        # Any axis perpendicular to u: cross with the coordinate axis least aligned with it.
-        least = np.eye(3)[np.argmin(np.abs(u[opposite]), axis=-1)]
-        Q[opposite] = np.concatenate([normalize(np.cross(u[opposite], least))[0],
-                                      np.zeros((np.count_nonzero(opposite), 1))], axis=-1)
-        norm = np.where(opposite, 1.0, norm)
-    zero = norm < 1e-9
-    Q[zero] = (0.0, 0.0, 0.0, 1.0)
-    return Q / np.where(zero, 1.0, norm)[..., None]
+    u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
+    return _last(c_swing_quat(_first(u), _first(v)))
 
 
 def _det3(M: np.ndarray) -> np.ndarray:
@@ -173,11 +310,18 @@ def kabsch(rest: np.ndarray, observed: np.ndarray, weights: np.ndarray | None = 
     """Rotation R minimising sum_k w_k |R rest_k - observed_k|^2 (a proper rotation, det +1).
 
     ``rest`` (K, 3) or (..., K, 3), ``observed`` (..., K, 3), ``weights`` (K,)
-    -> (..., 3, 3).  One batched SVD; the sign fix keeps reflections out.
+    -> (..., 3, 3).
     """
     w = np.ones(np.shape(rest)[-2]) if weights is None else np.asarray(weights, dtype=np.float64)
-    H = np.einsum("...ki,k,...kj->...ij", np.asarray(rest, dtype=np.float64), w,
-                  np.asarray(observed, dtype=np.float64))
+    return kabsch_from_covariance(np.einsum("...ki,k,...kj->...ij", np.asarray(rest, dtype=np.float64),
+                                            w, np.asarray(observed, dtype=np.float64)))
+
+
+def kabsch_from_covariance(H: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) the rotation R maximising trace(R H), for H = sum_k w_k rest_k observed_k^T.
+
+    One batched SVD; the sign fix keeps reflections out.
+    """
     U, _, Vt = np.linalg.svd(H)
     # R = V diag(1, 1, d) U^T with d = det(V U^T) = det(U) det(V).
     d = np.sign(_det3(U) * _det3(Vt))
@@ -201,15 +345,10 @@ def quat_continuous(Q: np.ndarray) -> np.ndarray:
     """(frames, ..., 4) with signs flipped so that consecutive frames have dot >= 0.
 
     q and -q are the same rotation; choosing the sign continuously along the
-    first axis (a cumulative product of the signs of consecutive dot
-    products) keeps interpolation and Euler conversion free of jumps.
+    first axis (the parity of the sign changes of consecutive dot products)
+    keeps interpolation and Euler conversion free of jumps.
     """
-    Q = np.asarray(Q, dtype=np.float64)
-    if len(Q) < 2:
-        return Q.copy()
-    step = np.where(np.einsum("...k,...k->...", Q[1:], Q[:-1]) < 0, -1.0, 1.0)
-    sign = np.concatenate([np.ones((1,) + step.shape[1:]), np.cumprod(step, axis=0)])
-    return Q * sign[..., None]
+    return _last(c_quat_continuous(_first(Q)))
 
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
@@ -217,50 +356,56 @@ def _wrap_deg(a: np.ndarray) -> np.ndarray:
     return a - 360.0 * np.round(a / 360.0)
 
 
+def c_euler_continuous(E: np.ndarray) -> np.ndarray:
+    """Component-first Euler triples (3, frames) in degrees made continuous along the frames, in place.
+
+    Per frame either of the two equivalent triples (a, b, c) and
+    (a + 180, 180 - b, c + 180) may be used; the one nearer the previous frame
+    is kept (a switch between them is detected where the other triple is
+    nearer, and the switches are accumulated as a parity, so the choice needs
+    no loop over frames).  Then each channel is unwrapped with period 360, so
+    no channel jumps by 180 degrees or more between frames.
+    """
+    if E.shape[1] < 2:
+        return E
+    step = _wrap_deg(np.diff(E, axis=1))
+    # Switching to the other triple of the previous frame turns the first
+    # angle by about 180: only such steps are examined.
+    where = np.flatnonzero(np.abs(step[0]) > 90.0)
+    if where.size:
+        now, before = E[:, where + 1], E[:, where]
+        other = (np.abs(_wrap_deg(now[0] - before[0] - 180.0))
+                 + np.abs(_wrap_deg(now[1] + before[1] - 180.0))
+                 + np.abs(_wrap_deg(now[2] - before[2] - 180.0)))
+        switch = np.zeros(E.shape[1], bool)
+        switch[where + 1] = other < np.abs(step[:, where]).sum(axis=0)
+        parity = np.logical_xor.accumulate(switch)
+        E[0, parity] += 180.0
+        E[2, parity] += 180.0
+        E[1, parity] = 180.0 - E[1, parity]
+        step = _wrap_deg(np.diff(E, axis=1))
+    # Unwrap with period 360: each step taken as its nearest equivalent.
+    np.cumsum(step, axis=1, out=step)
+    E[:, 1:] = E[:, :1] + step
+    return E
+
+
 def quat_to_euler_continuous(Q: np.ndarray, order: str) -> np.ndarray:
     """(frames, ..., 4) xyzw -> (frames, ..., 3) degrees in BVH channel ``order``, continuous in time.
 
-    ``order`` is a three-axis BVH order (intrinsic, e.g. ``"ZXY"``).  Per frame
-    either of the two equivalent triples may be used; the one nearer the
-    previous frame is kept (a switch between them is detected where the other
-    triple is nearer, and the switches are accumulated as a parity, so the
-    choice needs no loop over frames).  Then each channel is unwrapped with
-    period 360, so no channel jumps by 180 degrees or more between frames.  At
-    gimbal lock (middle angle +-90) scipy puts the whole rotation in the first
-    and last angles; the triple is still exact.
+    ``order`` is a three-axis BVH order (intrinsic, e.g. ``"ZXY"``); the
+    triples are scipy's (:func:`c_quat_to_euler_deg`) made continuous by
+    :func:`c_euler_continuous`.  At gimbal lock (middle angle +-90) the whole
+    rotation is in the first angle; the triple is still exact.
     """
-    order = order.upper()
-    if len(order) != 3 or len(set(order)) != 3:
-        raise ValueError(f"continuous Euler needs three distinct axes, got {order!r}")
+    _axes(order)
     Q = np.asarray(Q, dtype=np.float64)
-    if Q.ndim > 2:
-        # One joint at a time: its arrays stay in the processor's cache.
-        out = np.empty(Q.shape[:-1] + (3,))
-        for index in np.ndindex(Q.shape[1:-1]):
-            out[(slice(None),) + index] = quat_to_euler_continuous(Q[(slice(None),) + index], order)
-        return out
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Gimbal lock detected", category=UserWarning)
-        E = Rotation.from_quat(Q).as_euler(order, degrees=True)
-    if len(E) > 1:
-        step = _wrap_deg(np.diff(E, axis=0))
-        # Switching to the other triple of the previous frame, (a + 180, 180 - b, c + 180),
-        # turns the first angle by about 180: only such steps are examined.
-        where = np.nonzero(np.abs(step[..., 0]) > 90.0)
-        if where[0].size:
-            now, before = E[1:][where], E[:-1][where]
-            other = (np.abs(_wrap_deg(now[:, 0] - before[:, 0] - 180.0))
-                     + np.abs(_wrap_deg(now[:, 1] + before[:, 1] - 180.0))
-                     + np.abs(_wrap_deg(now[:, 2] - before[:, 2] - 180.0)))
-            switch = np.zeros(step.shape[:-1], bool)
-            switch[where] = other < np.abs(step[where]).sum(axis=-1)
-            parity = np.zeros(E.shape[:-1], bool)
-            parity[1:] = np.cumsum(switch, axis=0) % 2 == 1
-            shift = np.where(parity, 180.0, 0.0)
-            E[..., 0] += shift
-            E[..., 2] += shift
-            E[..., 1] = np.where(parity, 180.0 - E[..., 1], E[..., 1])
-            step = _wrap_deg(np.diff(E, axis=0))
-        # Unwrap with period 360: each step taken as its nearest equivalent.
-        E[1:] = E[0] + np.cumsum(step, axis=0)
-    return E
+    out = np.empty(Q.shape[:-1] + (3,))
+
+    def joint(at: tuple) -> None:
+        # Components first: each is one contiguous array (no copy for a solver's Pose).
+        Q_joint = np.ascontiguousarray(_first(Q[at]))
+        out[at] = _last(c_euler_continuous(c_quat_to_euler_deg(Q_joint, order)))
+
+    thread_map(joint, [(slice(None),) + index for index in np.ndindex(Q.shape[1:-1])], len(Q))
+    return out

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from convert.rotations import (frame_from_two_vectors, kabsch, quat_apply, quat_continuous,
+from convert.rotations import (c_quat_apply, c_quat_multiply, c_quat_to_euler_deg,
+                               c_quat_to_matrix, c_swing_quat, frame_from_two_vectors, kabsch,
+                               quat_apply, quat_continuous, quat_multiply,
                                quat_to_euler_continuous, swing_quat)
 
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
@@ -124,3 +126,51 @@ def test_unwrap_removes_360_jumps():
     E = quat_to_euler_continuous(Q, "ZXY")
     np.testing.assert_allclose(E[:, 0, 0], np.degrees(angle), atol=1e-6)
     np.testing.assert_allclose(E[:, 0, 1:], 0, atol=1e-6)
+
+
+@pytest.mark.parametrize("order", ORDERS)
+def test_euler_triples_are_scipys(order):
+    # Random rotations, rotations next to gimbal lock, and unnormalised quaternions.
+    rotations = Rotation.random(2000, random_state=9)
+    near = Rotation.from_euler(order, np.stack([np.linspace(-170, 170, 200),
+                                                np.full(200, 89.9999), np.linspace(20, -20, 200)],
+                                               axis=-1), degrees=True)
+    locked = Rotation.from_euler(order, np.stack([np.linspace(-170, 170, 50), np.full(50, -90.0),
+                                                  np.linspace(40, -40, 50)], axis=-1), degrees=True)
+    Q = np.concatenate([rotations.as_quat(), near.as_quat(), locked.as_quat()])
+    scale = np.random.default_rng(10).uniform(0.5, 2.0, (len(Q), 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        expected = Rotation.from_quat(Q).as_euler(order, degrees=True)
+    E = c_quat_to_euler_deg(np.ascontiguousarray((Q * scale).T), order).T
+    np.testing.assert_allclose((E - expected + 180) % 360 - 180, 0, atol=1e-6)
+
+
+def test_component_first_kernels_match_scipy():
+    rng = np.random.default_rng(12)
+    A, B = Rotation.random(300, random_state=13), Rotation.random(300, random_state=14)
+    v = rng.normal(size=(300, 3))
+    np.testing.assert_allclose(np.abs(np.sum(c_quat_multiply(A.as_quat().T, B.as_quat().T).T
+                                             * (A * B).as_quat(), axis=-1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(c_quat_apply(A.as_quat().T, v.T).T, A.apply(v), atol=1e-12)
+    np.testing.assert_allclose(np.moveaxis(c_quat_to_matrix(A.as_quat().T), -1, 0), A.as_matrix(),
+                               atol=1e-12)
+    # A constant as a (3, 1) column broadcasts over the frames.
+    rest = np.array([0.0, -1.0, 0.0])
+    Q = c_swing_quat(rest[:, None], v.T)
+    np.testing.assert_allclose(c_quat_apply(Q, rest[:, None]).T, v / np.linalg.norm(v, axis=-1)[:, None],
+                               atol=1e-12)
+    # The components-last helpers are the same kernels.
+    np.testing.assert_allclose(quat_multiply(A.as_quat(), B.as_quat()[0]), (A * B[0]).as_quat()
+                               * np.sign(np.sum(quat_multiply(A.as_quat(), B.as_quat()[0])
+                                                * (A * B[0]).as_quat(), axis=-1))[:, None], atol=1e-12)
+
+
+def test_component_first_swing_of_opposite_and_zero_vectors():
+    u = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2.0]]).T
+    Q = c_swing_quat(u, -u)
+    R = np.moveaxis(c_quat_to_matrix(Q), -1, 0)
+    for k in (0, 1, 3):
+        np.testing.assert_allclose(R[k] @ u[:, k], -u[:, k], atol=1e-12)
+    np.testing.assert_allclose(R[2], np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(np.sum(Q * Q, axis=0), 1.0)
