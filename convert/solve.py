@@ -9,7 +9,10 @@ a rig of 24 BVH joints)::
     Pose.local_rotations  (frames, N, 4)   (1800, 24, 4) float64 xyzw, relative to the parent
 
 ``p_bvh`` is already in BVH space (:func:`convert.rig.camera_to_bvh`) and
-finite (gaps filled).  The rotations reproduce the pose under BVH forward
+finite (gaps filled).  Whole takes are worked on components first (see
+:mod:`convert.rotations`): ``p_bvh`` as (S, 3, frames), which is free for the
+positions :func:`convert.timing.resample_body` gives (they are stored that
+way), and each joint's rotations as (4, frames).  The rotations reproduce the pose under BVH forward
 kinematics: ``world_rot[j] = world_rot[parent] @ R_j`` and ``world_pos[j] =
 world_pos[parent] + world_rot[parent] @ offset[j]``.
 
@@ -53,26 +56,25 @@ share one signature, and is only checked for shape.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import uniform_filter1d
 
 from convert.errors import ConvertError
+from convert.parallel import thread_map, workers
 from convert.rig import Rig
-from convert.rotations import (kabsch, matrix_to_quat, normalize, quat_apply, quat_continuous,
-                               quat_from_axis_angle, quat_inverse, quat_multiply,
-                               quat_to_euler_continuous, quat_to_matrix, swing_quat)
+from convert.rotations import (_first, c_cross, c_dot, c_normalize, c_quat_apply,
+                               c_quat_continuous, c_quat_from_axis_angle, c_quat_inverse,
+                               c_quat_multiply, c_quat_to_matrix, c_swing_quat,
+                               kabsch_from_covariance, matrix_to_quat, quat_to_euler_continuous)
 
 # Below this |sin| of the angle between a bone and its twist reference, the
 # reference's direction about the bone is dominated by noise.
 WELL_CONDITIONED_SIN = 0.2
 # Weight of the parent-frame prior in a fork's Kabsch fit (its bones weigh 1 each).
 FORK_PRIOR_WEIGHT = 0.3
-# Threads sharing the root's subtrees (this machine class has two cores).
-SOLVER_THREADS = 2
 # Transported twist drifts back to the minimal swing's over about this time (s).
 TWIST_DRIFT_S = 1.5
 # Rest directions closer than this (radians) count as the same aim.
@@ -86,7 +88,8 @@ class Pose:
     - ``root_position``   (frames, 3) float64, rig units, BVH space.
     - ``local_rotations`` (frames, N, 4) float64 xyzw quaternions, each joint's
       rotation relative to its parent (the root's relative to the world), signs
-      continuous in time.
+      continuous in time.  The solvers give a view of (N, 4, frames) storage,
+      so that each joint's components are contiguous for the Euler conversion.
     """
 
     root_position: np.ndarray
@@ -231,81 +234,107 @@ def _lateral(rig: Rig, leaving: list[list[tuple]], aim: Aim) -> Twist | None:
     return Twist(left.target, right.target, axis / np.linalg.norm(axis))
 
 
-def _twist_angle(twist: Twist, p: np.ndarray, v_unit: np.ndarray,
+def _twist_angle(twist: Twist, pc: np.ndarray, v_unit: np.ndarray,
                  carried_axis: np.ndarray) -> np.ndarray:
-    """(frames,) radians about the bone taking the swing-carried rest axis onto the reference."""
-    ref, _ = normalize(p[:, twist.a] - p[:, twist.b])
-    sin = np.linalg.norm(np.cross(v_unit, ref), axis=-1)
-    ref, _ = normalize(ref - np.sum(ref * v_unit, axis=-1)[:, None] * v_unit)
-    angle = np.arctan2(np.sum(np.cross(carried_axis, ref) * v_unit, axis=-1),
-                       np.sum(carried_axis * ref, axis=-1))
+    """(frames,) radians about the bone taking the swing-carried rest axis onto the reference.
+
+    Component first: ``pc`` (S, 3, frames), ``v_unit`` and ``carried_axis`` (3, frames).
+    """
+    ref, _ = c_normalize(pc[twist.a] - pc[twist.b])
+    across = c_cross(v_unit, ref)
+    sin = np.sqrt(c_dot(across, across))
+    ref, _ = c_normalize(ref - c_dot(ref, v_unit) * v_unit)
+    angle = np.arctan2(c_dot(c_cross(carried_axis, ref), v_unit), c_dot(carried_axis, ref))
     good = np.flatnonzero(sin >= WELL_CONDITIONED_SIN)
     if good.size == 0:
-        return np.zeros(len(p))
-    return np.interp(np.arange(len(p)), good, np.unwrap(angle[good]))
+        return np.zeros(pc.shape[-1])
+    return np.interp(np.arange(pc.shape[-1]), good, np.unwrap(angle[good]))
 
 
-def _unit_bones(p: np.ndarray, source: int, aims: list[Aim]) -> np.ndarray:
-    """(frames, K, 3) unit observed directions of a joint's aims."""
-    return normalize(p[:, [a.target for a in aims]] - p[:, source, None])[0]
+def _unit(rest: np.ndarray) -> np.ndarray:
+    """A rest vector (3,) as a unit column (3, 1), to broadcast over frames."""
+    return (rest / np.linalg.norm(rest))[:, None]
 
 
-def _fork_rotation(p: np.ndarray, source: int, aims: list[Aim],
+def _fork_rotation(pc: np.ndarray, source: int, aims: list[Aim],
                    W_parent: np.ndarray | None) -> np.ndarray:
-    rest = np.stack([a.rest / np.linalg.norm(a.rest) for a in aims])
-    observed = _unit_bones(p, source, aims)
-    weights = np.ones(len(aims))
+    """(4, frames) world rotation of a fork: Kabsch over its unit bones (and the parent prior)."""
+    frames = pc.shape[-1]
+    # H[a, b] = sum_k w_k rest_k[a] observed_k[b]: Kabsch's R maximises trace(R H).
+    H = np.zeros((frames, 3, 3))
+    for aim in aims:
+        rest = _unit(aim.rest)[:, 0]
+        observed, _ = c_normalize(pc[aim.target] - pc[source])
+        for a in range(3):
+            H[:, a] += rest[a] * observed.T
     if W_parent is not None:
-        # The parent's axes as three extra, light "bones": rest e_k -> W_parent e_k.
-        rest = np.concatenate([rest, np.eye(3)])
-        observed = np.concatenate([observed, np.swapaxes(quat_to_matrix(W_parent), -1, -2)], axis=1)
-        weights = np.concatenate([weights, np.full(3, FORK_PRIOR_WEIGHT)])
-    return matrix_to_quat(kabsch(rest, observed, weights))
+        # The parent's axes as three extra, light "bones": rest e_k -> W_parent e_k,
+        # which adds the weight times R(W_parent)^T.
+        R_parent = np.moveaxis(c_quat_to_matrix(W_parent), -1, 0)
+        H += FORK_PRIOR_WEIGHT * R_parent.swapaxes(-1, -2)
+    # LAPACK releases the GIL: the frames are shared between threads.
+    parts = thread_map(kabsch_from_covariance, np.array_split(H, workers(frames)), frames)
+    return _first(matrix_to_quat(np.concatenate(parts)))
 
 
-def _bone_rotation(p: np.ndarray, source: int, aim: Aim, twist: Twist | None,
-                   W_parent: np.ndarray | None, sigma_frames: float) -> np.ndarray:
-    v = p[:, aim.target] - p[:, source]
-    rest = aim.rest / np.linalg.norm(aim.rest)
+def _bone_rotation(pc: np.ndarray, source: int, aim: Aim, twist: Twist | None,
+                   W_parent: np.ndarray | None, sigma_frames: float) -> tuple[np.ndarray, np.ndarray]:
+    """(world, local) rotations (4, frames) of a joint with one aim."""
+    v = pc[aim.target] - pc[source]
+    rest = _unit(aim.rest)
     if twist is not None:
-        W = swing_quat(rest, v) if W_parent is None else \
-            quat_multiply(swing_quat(quat_apply(W_parent, rest), v), W_parent)
-        v_unit, _ = normalize(v)
-        angle = _twist_angle(twist, p, v_unit, quat_apply(W, twist.rest_axis))
-        return quat_multiply(quat_from_axis_angle(v_unit, angle), W)
+        W = c_swing_quat(rest, v) if W_parent is None else \
+            c_quat_multiply(c_swing_quat(c_quat_apply(W_parent, rest), v), W_parent)
+        v_unit, _ = c_normalize(v)
+        angle = _twist_angle(twist, pc, v_unit, c_quat_apply(W, twist.rest_axis[:, None]))
+        W = c_quat_multiply(c_quat_from_axis_angle(v_unit, angle), W)
+        return W, (W if W_parent is None else c_quat_multiply(c_quat_inverse(W_parent), W))
     # No reliable reference: the minimal swing of the rest bone onto the bone
     # seen in the parent's frame, with the twist transported along the bone's
     # own motion in the world (see _transported_twist).
-    d = v if W_parent is None else quat_apply(quat_inverse(W_parent), v)
-    W = swing_quat(rest, d)
-    if W_parent is not None:
-        W = quat_multiply(W_parent, W)
-    return quat_multiply(W, quat_from_axis_angle(rest, _transported_twist(W, v, rest, sigma_frames)))
+    swing = c_swing_quat(rest, v if W_parent is None else c_quat_apply(c_quat_inverse(W_parent), v))
+    W = swing if W_parent is None else c_quat_multiply(W_parent, swing)
+    twist_q = c_quat_from_axis_angle(rest, _transported_twist(W, v, rest, sigma_frames))
+    return c_quat_multiply(W, twist_q), c_quat_multiply(swing, twist_q)
 
 
 def _transported_twist(W: np.ndarray, v: np.ndarray, rest: np.ndarray, sigma_frames: float) -> np.ndarray:
     """(frames,) twist about the rest bone that keeps a swing-only rotation ``W`` smooth.
 
-    ``W`` (frames, 4) maps the ``rest`` direction onto the observed bone ``v``
-    (frames, 3) with the least turn from the parent's frame.  It jumps about
-    the bone where the bone passes near the opposite of its rest direction, or
-    where the parent's frame jumps (a glitching clavicle).  Carrying last
-    frame's rotation along the bone's own motion in the world (parallel
-    transport) does neither, but drifts in twist over loops.  Its twist
-    relative to ``W``, ``phi``, is the running sum of per-frame increments;
-    high-passing it keeps the fast part, which cancels the jumps, and drops the
-    slow drift, so the twist returns to the parent-relative swing's within a
-    few ``sigma_frames``.
+    ``W`` (4, frames) maps the ``rest`` direction (3, 1) onto the observed
+    bone ``v`` (3, frames) with the least turn from the parent's frame.  It
+    jumps about the bone where the bone passes near the opposite of its rest
+    direction, or where the parent's frame jumps (a glitching clavicle).
+    Carrying last frame's rotation along the bone's own motion in the world
+    (parallel transport) does neither, but drifts in twist over loops.  Its
+    twist relative to ``W``, ``phi``, is the running sum of per-frame
+    increments; high-passing it (minus a near-Gaussian of ``sigma_frames``)
+    keeps the fast part, which cancels the jumps, and drops the slow drift,
+    so the twist returns to the parent-relative swing's within a few
+    ``sigma_frames``.
     """
-    if len(W) < 2:
-        return np.zeros(len(W))
-    step = swing_quat(v[:-1], v[1:])
+    frames = W.shape[-1]
+    if frames < 2:
+        return np.zeros(frames)
+    step = c_swing_quat(v[:, :-1], v[:, 1:])
     # Both W[t] and step[t-1] W[t-1] take rest onto v[t]: they differ by a twist about rest.
-    r = quat_multiply(quat_inverse(W[1:]), quat_multiply(step, W[:-1]))
-    dphi = 2.0 * np.arctan2(r[:, :3] @ rest, r[:, 3])
+    r = c_quat_multiply(c_quat_inverse(W[:, 1:]), c_quat_multiply(step, W[:, :-1]))
+    dphi = 2.0 * np.arctan2(c_dot(r[:3], rest), r[3])
     dphi = (dphi + np.pi) % (2 * np.pi) - np.pi
     phi = np.concatenate([[0.0], np.cumsum(dphi)])
-    return phi - gaussian_filter1d(phi, sigma_frames, mode="nearest")
+    return phi - _smooth(phi, sigma_frames)
+
+
+def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """``x`` (frames,) through three box filters: together a near-Gaussian of standard deviation ``sigma``.
+
+    Three passes of odd width w have variance 3 (w^2 - 1) / 12; a pass costs
+    the same whatever its width (a running sum), unlike a Gaussian kernel.
+    """
+    width = 2 * round(0.5 * (np.sqrt(4.0 * sigma * sigma + 1.0) - 1.0)) + 1
+    for _ in range(3):
+        x = uniform_filter1d(x, width, mode="nearest")
+    return x
 
 
 def solve_exact(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None = None,
@@ -321,28 +350,31 @@ def solve_exact(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None 
     aims = rig_aims(rig)
     twists = _twist_sources(rig, aims, rest_positions(rig))
     sigma_frames = TWIST_DRIFT_S / frame_time_s
-    Q = np.empty((frames, n, 4))
+    # Components first (S, 3, frames): every coordinate of a joint is one contiguous array.
+    pc = np.ascontiguousarray(np.moveaxis(p, 0, -1))
+    # Local rotations joint by joint, components first; the Pose sees them as (frames, n, 4).
+    Qc = np.empty((n, 4, frames))
 
     def solve_joints(joints: range, world: dict[int, np.ndarray | None]) -> None:
-        # World rotations (xyzw) are kept only until the last child has used them.
+        # World rotations (4, frames) are kept only until the last child has used them.
         waiting = {j: int(np.count_nonzero(rig.parents == j)) for j in joints}
         for j in joints:
             parent = int(rig.parents[j])
             W_parent = world.get(parent)
             source = int(rig.source[j])
             if len(aims[j]) > 1 and (W_parent is None or mirrored_pair(rig, aims[j]) is not None):
-                W = _fork_rotation(p, source, aims[j], W_parent)
+                W = _fork_rotation(pc, source, aims[j], W_parent)
+                local = W if W_parent is None else c_quat_multiply(c_quat_inverse(W_parent), W)
             elif aims[j]:
                 # A fork without a left/right pair (a Kinect v2 wrist: hand and thumb)
                 # follows its first bone; the thumb's branch joint points the thumb.
-                W = _bone_rotation(p, source, aims[j][0], twists[j], W_parent, sigma_frames)
+                W, local = _bone_rotation(pc, source, aims[j][0], twists[j], W_parent, sigma_frames)
             else:
-                W = W_parent
-            if W is None or W is W_parent:
-                Q[:, j] = (0.0, 0.0, 0.0, 1.0)
+                W, local = W_parent, None
+            if local is None:
+                Qc[j] = np.array([0.0, 0.0, 0.0, 1.0])[:, None]
             else:
-                local = W if W_parent is None else quat_multiply(quat_inverse(W_parent), W)
-                Q[:, j] = quat_continuous(local)
+                Qc[j] = c_quat_continuous(local)
             if waiting[j]:
                 world[j] = W
             if parent in waiting:
@@ -358,7 +390,5 @@ def solve_exact(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None 
     starts = [int(c) for c in rig.children(0)]
     subtrees = [range(a, b) for a, b in zip(starts, starts[1:] + [n])]
     subtrees.sort(key=len, reverse=True)
-    with ThreadPoolExecutor(max_workers=SOLVER_THREADS) as pool:
-        for done in [pool.submit(solve_joints, joints, dict(root_world)) for joints in subtrees]:
-            done.result()
-    return Pose(p[:, rig.source[0]].copy(), Q)
+    thread_map(lambda joints: solve_joints(joints, dict(root_world)), subtrees, frames)
+    return Pose(p[:, rig.source[0]].copy(), Qc.transpose(2, 0, 1))

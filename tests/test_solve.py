@@ -185,6 +185,40 @@ def test_no_flips_when_a_limb_bends_through_straight_repeatedly():
     assert np.abs(np.diff(E, axis=0)).max() <= 180
 
 
+def test_threads_give_the_same_pose_as_one(monkeypatch):
+    # Long enough for the threaded paths (subtrees, the fork's SVD, Euler per joint).
+    from convert import parallel
+
+    rig = toy_rig()
+    frames = 2 * parallel.MIN_FRAMES
+    R_local = Rotation.random(frames * len(rig), random_state=15).as_matrix().reshape(frames, -1, 3, 3)
+    pos, _ = forward(rig, np.zeros((frames, 3)), R_local)
+    p = sources_of(rig, pos)
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    threaded = solve_exact(rig, p)
+    E_threaded = threaded.euler_deg(rig.rotation_order)
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 1)
+    single = solve_exact(rig, p)
+    np.testing.assert_array_equal(threaded.local_rotations, single.local_rotations)
+    np.testing.assert_array_equal(E_threaded, single.euler_deg(rig.rotation_order))
+    assert direction_errors(rig, p, threaded, through_file=False).max() < 1e-6
+
+
+def test_the_twist_drift_filter_is_a_gaussian_of_the_stated_width():
+    from convert.solve import _smooth
+
+    sigma = 45.0
+    impulse = np.zeros(2001)
+    impulse[1000] = 1.0
+    response = _smooth(impulse, sigma)
+    x = np.arange(2001) - 1000
+    assert response.sum() == pytest.approx(1.0)
+    assert np.sqrt(np.sum(response * x * x)) == pytest.approx(sigma, rel=0.02)
+    assert response.min() > -1e-12 and response.argmax() == 1000  # (running sums round)
+    gaussian = np.exp(-0.5 * (x / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi))
+    assert np.abs(response - gaussian).max() < 0.1 * gaussian.max()
+
+
 def test_exact_rejects_bad_input():
     from convert.errors import ConvertError
 
