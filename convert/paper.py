@@ -38,14 +38,18 @@ from __future__ import annotations
 import numpy as np
 
 from convert.rig import CAMERA_TO_BVH, Rig
-from convert.rotations import (frame_from_two_vectors, matrix_to_quat, quat_continuous,
-                               quat_to_matrix, quat_valid, swing_quat)
+from convert.rotations import (c_quat_continuous, c_swing_quat, frame_from_two_vectors,
+                               matrix_to_quat, quat_to_matrix, quat_valid)
 from convert.solve import Pose, check_input, mirrored_pair, rig_aims
 
 
 def paper_euler(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's angles (a, b, g) in radians, each (...,), from xyzw quaternions (..., 4)."""
-    x, y, z, w = np.moveaxis(np.asarray(Q, dtype=np.float64), -1, 0)
+    return _paper_angles(*np.moveaxis(np.asarray(Q, dtype=np.float64), -1, 0))
+
+
+def _paper_angles(x, y, z, w) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`paper_euler` of the quaternion components (each (...,))."""
     a = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     b = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
     g = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
@@ -63,9 +67,9 @@ def paper_matrix(a: np.ndarray, b: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 def _ry_transpose_apply(b: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Ry(b)^T v for angles (frames,) and vectors (frames, 3): into a frame turned by b about Y."""
+    """Ry(b)^T v for angles (frames,) and component-first vectors (3, frames): into a frame turned by b about Y."""
     c, s = np.cos(b), np.sin(b)
-    return np.stack([c * v[:, 0] - s * v[:, 2], v[:, 1], s * v[:, 0] + c * v[:, 2]], axis=-1)
+    return np.stack([c * v[0] - s * v[2], v[1], s * v[0] + c * v[2]])
 
 
 def _root_from_hips_and_spine(rig: Rig, p_cam: np.ndarray, aims) -> np.ndarray:
@@ -93,35 +97,46 @@ def solve_paper(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None 
     p = check_input(rig, p_bvh, orientations)
     frames, n = len(p), len(rig)
     D = CAMERA_TO_BVH
-    p_cam = p * np.diag(D)  # units do not matter for directions
+    # Components first (S, 3, frames), in camera space (units do not matter for directions).
+    p_cam = np.moveaxis(p, 0, -1) * np.diag(D)[:, None]
     aims = rig_aims(rig)
 
-    R_root = _root_from_hips_and_spine(rig, p_cam, aims)
+    R_root = _root_from_hips_and_spine(rig, np.moveaxis(p_cam, -1, 0), aims)
     if orientations is not None:
         q_root = np.asarray(orientations, dtype=np.float64)[:, rig.source[0]]
         ok = quat_valid(q_root)
         if ok.any():
             R_root = np.array(R_root)
             R_root[ok] = quat_to_matrix(q_root[ok])
-    q_cam = matrix_to_quat(R_root)
-    b_of = np.zeros((frames, n))
-    Q = np.empty((frames, n, 4))
-    a, b_of[:, 0], g = paper_euler(q_cam)
-    Q[:, 0] = _written(a, b_of[:, 0], g)
+    b_of = np.zeros((n, frames))
+    # Written rotations joint by joint, components first; the Pose sees them as (frames, n, 4).
+    Qc = np.empty((n, 4, frames))
+    a, b_of[0], g = paper_euler(matrix_to_quat(R_root))
+    Qc[0] = c_quat_continuous(_written(a, b_of[0], g))
     for j in range(1, n):
         parent = rig.parents[j]
         if rig.is_branch[j] or not aims[j]:
-            Q[:, j] = (0.0, 0.0, 0.0, 1.0)
-            b_of[:, j] = b_of[:, parent]
+            Qc[j] = np.array([0.0, 0.0, 0.0, 1.0])[:, None]
+            b_of[j] = b_of[parent]
             continue
         aim = aims[j][0]
-        bone = p_cam[:, aim.target] - p_cam[:, rig.source[j]]
-        q = swing_quat(D @ aim.rest, _ry_transpose_apply(b_of[:, parent], bone))
-        a, b_of[:, j], g = paper_euler(q)
-        Q[:, j] = _written(a, b_of[:, j], g)
-    return Pose(p[:, rig.source[0]].copy(), quat_continuous(Q))
+        bone = p_cam[aim.target] - p_cam[rig.source[j]]
+        q = c_swing_quat((D @ aim.rest)[:, None], _ry_transpose_apply(b_of[parent], bone))
+        a, b_of[j], g = _paper_angles(*q)
+        Qc[j] = c_quat_continuous(_written(a, b_of[j], g))
+    return Pose(p[:, rig.source[0]].copy(), Qc.transpose(2, 0, 1))
 
 
 def _written(a: np.ndarray, b: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """The BVH rotation (xyzw) that the paper's triple (-a, b, -g) stands for: D R D."""
-    return matrix_to_quat(paper_matrix(-a, b, -g))
+    """(4, ...) the BVH rotation (xyzw) that the paper's triple (-a, b, -g) stands for: D R D.
+
+    That is Rz(-g) Ry(b) Rx(-a), as the product of the three axis
+    quaternions written out in half angles.
+    """
+    cx, sx = np.cos(-0.5 * a), np.sin(-0.5 * a)
+    cy, sy = np.cos(0.5 * b), np.sin(0.5 * b)
+    cz, sz = np.cos(-0.5 * g), np.sin(-0.5 * g)
+    return np.stack([sx * cy * cz - cx * sy * sz,
+                     cx * sy * cz + sx * cy * sz,
+                     cx * cy * sz - sx * sy * cz,
+                     cx * cy * cz + sx * sy * sz])
