@@ -283,11 +283,12 @@ def build_rig(joint_set: JointSet, positions_m: np.ndarray, *, profile: str = "m
         if valid.shape != p.shape[:2]:
             raise ConvertError(f"valid must be {p.shape[:2]}, got {valid.shape}")
 
-    p_bvh = camera_to_bvh(p, units)
+    # Lengths do not depend on the axes: measured in metres, then scaled.
+    scale = UNITS_PER_M[units]
     parent_source = np.where(table.parents >= 0, table.source[table.parents], table.source)
-    lengths = _median_lengths(p_bvh, valid, parent_source, table.source)
+    lengths = scale * _median_lengths(p, valid, parent_source, table.source)
     if table.directions is None:
-        directions = _take_directions(p_bvh, valid, parent_source, table.source)
+        directions = _take_directions(p, valid, parent_source, table.source)
     else:
         directions = table.directions
     offsets = directions * lengths[:, None]
@@ -296,7 +297,8 @@ def build_rig(joint_set: JointSet, positions_m: np.ndarray, *, profile: str = "m
     leaves = np.setdiff1d(np.arange(len(table.names)), table.parents)
     for j in leaves:
         if table.end_source[j] >= 0:
-            length = _median_lengths(p_bvh, valid, table.source[j:j + 1], table.end_source[j:j + 1])[0]
+            length = scale * _median_lengths(p, valid, table.source[j:j + 1],
+                                             table.end_source[j:j + 1])[0]
         else:
             length = END_SITE_FRACTION * lengths[j]
         direction = directions[j]
@@ -312,21 +314,25 @@ def build_rig(joint_set: JointSet, positions_m: np.ndarray, *, profile: str = "m
 
 def _median_lengths(p: np.ndarray, valid: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(bones,) median |p[:, b] - p[:, a]| over frames where both ends are valid."""
-    out = np.empty(len(a))
+    out = np.zeros(len(a))
     # One bone at a time: a (frames, bones, 3) difference of an hour-long take
-    # would cost hundreds of MB.
-    for k in range(len(a)):
-        length = np.linalg.norm(p[:, b[k]] - p[:, a[k]], axis=-1)
+    # would cost hundreds of MB.  A bone from a joint to itself (a branch
+    # joint) has length 0.
+    for k in np.flatnonzero(a != b):
+        bone = p[:, b[k]] - p[:, a[k]]
+        # Per component: contiguous for the components-first arrays resample_body gives.
+        length = np.sqrt(bone[:, 0] ** 2 + bone[:, 1] ** 2 + bone[:, 2] ** 2)
         observed = length[valid[:, a[k]] & valid[:, b[k]]]
         out[k] = np.median(observed if observed.size else length)
     return out
 
 
-def _take_directions(p: np.ndarray, valid: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(bones, 3) unit bone directions in the reference frame (zero for zero-length bones)."""
+def _take_directions(p_m: np.ndarray, valid: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(bones, 3) unit bone directions in BVH space in the reference frame (zero for zero-length bones)."""
     counts = valid.sum(axis=1)
     reference = int(np.argmax(counts))  # the earliest frame with the most observed joints
-    bone = p[reference, b] - p[reference, a]
+    p = camera_to_bvh(p_m[reference], "m")
+    bone = p[b] - p[a]
     norm = np.linalg.norm(bone, axis=-1, keepdims=True)
     return np.divide(bone, norm, out=np.zeros_like(bone), where=norm > 1e-12)
 

@@ -36,7 +36,9 @@ Shapes, with a concrete example (MSRC-12 ``P1_1_1_p06.csv``, 37.2 s, resampled
 at 30 fps)::
 
     times_s           (T,)        (1115,)        float64, seconds on the motion's clock
-    positions_m       (T, J, 3)   (1115, 20, 3)  float64, camera-space metres, finite
+    positions_m       (T, J, 3)   (1115, 20, 3)  float64, camera-space metres, finite; a
+                                                 view of (J, 3, T) storage (components first,
+                                                 as the solvers use them)
     valid             (T, J)      (1115, 20)     bool, True where observed (not filled)
     orientations_abs  (T, J, 4)   optional float64 quaternion (x, y, z, w), NaN where none
 """
@@ -203,20 +205,35 @@ def resample_body(motion: Motion, body: int, *, fps: float = 30.0,
     typical_step_s = float(np.median(steps)) if steps.size else motion.frame_time_s
     gap = _Gaps(max_gap_s, _DROPPED_FRAME_FACTOR * typical_step_s, motion.frame_time_s)
 
-    positions = motion.positions_m[:, body].astype(np.float64)
-    positions_m = np.empty((n_grid, n_joints, 3))
+    # Components first (joints, 3, T): each coordinate of a joint is one
+    # contiguous array here and in the solvers; positions_m is its (T, J, 3) view.
+    filled = np.empty((n_joints, 3, n_grid))
     kind = np.full((n_grid, n_joints), _OBSERVED, dtype=np.int8)
     never_seen = ~observed.any(axis=0)
+    source = motion.positions_m[:, body]
+    # Joints observed in the same frames (usually all of them) share one bracketing.
+    packed = np.ascontiguousarray(np.packbits(observed, axis=0).T)
+    groups: dict[bytes, list[int]] = {}
     for j in np.flatnonzero(~never_seen):
-        frames = np.flatnonzero(observed[:, j])
-        left, right, weight, kind[:, j] = gap.bracket(sample_times, frames, times_s)
-        p = positions[frames, j]
-        positions_m[:, j] = p[left] + weight[:, None] * (p[right] - p[left])
+        groups.setdefault(packed[j].tobytes(), []).append(int(j))
+    for joints in groups.values():
+        frames = np.flatnonzero(observed[:, joints[0]])
+        left, right, weight, kind_g = gap.bracket(sample_times, frames, times_s)
+        kind[:, joints] = kind_g[:, None]
+        at = frames[left]
+        lerp = weight != 0
+        for j in joints:
+            p = np.ascontiguousarray(source[:, j].T, dtype=np.float64)
+            filled[j] = p[:, at]
+            if lerp.any():
+                p_left = filled[j][:, lerp]
+                filled[j][:, lerp] = p_left + weight[lerp] * (p[:, frames[right[lerp]]] - p_left)
     for j in js.topological_order():
         if never_seen[j]:
             # The parent is filled first (topological order); core joints are
             # never here, so a root always has a value.
-            positions_m[:, j] = positions_m[:, js.parents[j]]
+            filled[j] = filled[js.parents[j]]
+    positions_m = filled.transpose(2, 0, 1)
     valid = (kind == _OBSERVED) & ~never_seen
 
     orientations = None

@@ -312,3 +312,36 @@ def test_bad_options(kwargs, fragment):
 def test_a_missing_body_slot_is_an_error():
     with pytest.raises(ConvertError, match="no body slot 3"):
         resample_body(linear_motion(), 3)
+
+
+def test_joints_missing_in_different_frames_each_get_their_own_interpolation():
+    # Every joint loses its own random frames (the fast path groups joints by
+    # their observed frames): each must match a linear interpolation of its
+    # own samples, which np.interp gives independently.
+    motion = linear_motion(120)
+    rng = np.random.default_rng(11)
+    p = motion.positions_m.copy()
+    s = motion.states.copy()
+    for joint in range(1, len(KINECT_V1)):
+        lost = rng.choice(np.arange(1, 119), size=rng.integers(0, 12), replace=False)
+        p[lost, 0, joint] = np.nan
+        s[lost, 0, joint] = NOT_TRACKED
+    p[[5, 6], 0, 1:] = np.nan  # some frames shared by all but the root
+    s[[5, 6], 0, 1:] = NOT_TRACKED
+    gappy = Motion(KINECT_V1, p, s, motion.times_s, motion.body_ids, fps_nominal=FPS)
+    sampled = resample_body(gappy, 0, max_gap_s=10.0)
+    t = motion.times_s
+    for joint in range(len(KINECT_V1)):
+        seen = np.isfinite(p[:, 0, joint, 0])
+        for axis in range(3):
+            expected = np.interp(sampled.times_s, t[seen], p[seen, 0, joint, axis].astype(np.float64))
+            np.testing.assert_allclose(sampled.positions_m[:, joint, axis], expected, atol=1e-9)
+        assert sampled.report.interpolated[joint] == np.count_nonzero(~seen)
+        np.testing.assert_array_equal(sampled.valid[:, joint], seen)
+
+
+def test_positions_are_stored_components_first():
+    # The solvers read each joint's coordinates as contiguous arrays without a copy.
+    sampled = resample_body(linear_motion(), 0)
+    stored = np.moveaxis(sampled.positions_m, 0, -1)
+    assert stored.shape == (len(KINECT_V1), 3, 60) and stored.flags.c_contiguous
