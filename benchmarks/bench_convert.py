@@ -3,10 +3,13 @@
 A 1-hour single-dancer Kinect v1 take (108,000 frames at 30 fps, 20 joints)
 is made by looping dancer 1 of the bundled salsa demo, with a little noise so
 that no two loops are identical, and written to a take file.  Each method
-converts it in a fresh child process, as a user would convert a take from
-disk, so that its peak memory (ru_maxrss) is its own.  Prints frames/s for resample,
-solve, Euler conversion, write and read back, and the targets:
-solve + write <= 2 s, peak memory <= 400 MB.
+converts it in a fresh child process, as ``dancecap convert`` does (the take
+memory-mapped from disk, :func:`convert.pipeline.convert_body`, then
+:func:`convert.bvh.write_bvh`), so that its peak memory (ru_maxrss, which
+counts the take's mapped pages too) is its own; reading the BVH back is timed
+in another child.  Prints frames/s for each step and the targets: the whole
+conversion (resample, rig, solve, Euler angles, write) <= 2 s, its peak
+memory <= 400 MB.
 
     .venv/bin/python benchmarks/bench_convert.py [--frames N] [--method exact|paper]
 """
@@ -27,6 +30,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+STEPS = ("resample", "rig", "solve", "euler", "write")
+
+
+def peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
 
 def synthetic_take(frames: int):
     from convert.motion import Motion
@@ -43,72 +52,73 @@ def synthetic_take(frames: int):
                                  meta={"source": "synthetic-1h.ktake"})
 
 
-def child(take_path: str, method: str) -> dict:
-    from convert.bvh import read_bvh, write_bvh
-    from convert.pipeline import METHODS
-    from convert.profiles import build_rig
-    from convert.rig import camera_to_bvh
-    from convert.timing import resample_body
+def convert_child(take_path: str, method: str, out: str) -> dict:
+    from convert.bvh import write_bvh
+    from convert.pipeline import convert_body
     from kinect.take import open_take
 
-    # As a user converts: a take on disk, memory-mapped.
     motion = open_take(take_path).motion
-    frames = motion.n_frames
-    base_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    before = peak_mb()
+    timings: dict[str, float] = {}
+    converted = convert_body(motion, 0, method=method, timings=timings)
     t0 = time.perf_counter()
-    sampled = resample_body(motion, 0, fps=30.0)
-    t1 = time.perf_counter()
-    rig = build_rig(motion.joint_set, sampled.positions_m, valid=sampled.valid)
-    pose = METHODS[method](rig, camera_to_bvh(sampled.positions_m, rig.units),
-                           orientations=sampled.orientations_abs)
-    t2 = time.perf_counter()
-    euler = pose.euler_deg(rig.rotation_order)
-    root_position = pose.root_position
-    del pose, sampled  # as the pipeline does: only the Euler angles are written
-    t3 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "bench.bvh"
-        write_bvh(out, rig, root_position, euler, 1 / 30)
-        t4 = time.perf_counter()
-        size = out.stat().st_size
-        read_bvh(out)
-        t5 = time.perf_counter()
-    return {"method": method, "frames": frames, "joints": len(rig), "resample_s": t1 - t0,
-            "solve_s": t2 - t1, "euler_s": t3 - t2, "write_s": t4 - t3, "read_s": t5 - t4,
-            "bvh_mb": size / 1e6, "input_rss_mb": base_rss,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    write_bvh(out, converted.rig, converted.root_position, converted.euler_deg,
+              converted.frame_time_s, overwrite=True)
+    timings["write"] = time.perf_counter() - t0
+    return {"frames": converted.frames, "joints": len(converted.rig), "timings": timings,
+            "before_mb": before, "peak_mb": peak_mb(), "bvh_mb": Path(out).stat().st_size / 1e6}
+
+
+def read_child(bvh_path: str) -> dict:
+    from convert.bvh import read_bvh
+
+    before = peak_mb()
+    t0 = time.perf_counter()
+    read_bvh(bvh_path)
+    return {"read_s": time.perf_counter() - t0, "before_mb": before, "peak_mb": peak_mb()}
+
+
+def run_child(*args: str) -> dict:
+    result = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
+    if result.returncode:
+        sys.exit(f"benchmark child failed:\n{result.stderr}")
+    return json.loads(result.stdout)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=108_000)
     parser.add_argument("--method", choices=("exact", "paper"), action="append")
-    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    parser.add_argument("--take", help=argparse.SUPPRESS)
+    parser.add_argument("--convert-child", nargs=3, help=argparse.SUPPRESS)
+    parser.add_argument("--read-child", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.child:
-        print(json.dumps(child(args.take, args.method[0])))
+    if args.convert_child:
+        print(json.dumps(convert_child(*args.convert_child)))
+        return 0
+    if args.read_child:
+        print(json.dumps(read_child(args.read_child)))
         return 0
     from kinect.take import write_take
 
     ok = True
-    tmp = tempfile.TemporaryDirectory()
-    take = Path(tmp.name) / "synthetic-1h.ktake"
-    write_take(take, synthetic_take(args.frames))
-    for method in args.method or ["exact", "paper"]:
-        result = subprocess.run([sys.executable, __file__, "--child", "--take", str(take),
-                                 "--method", method], capture_output=True, text=True, check=True)
-        r = json.loads(result.stdout)
-        f = r["frames"]
-        solve_write = r["resample_s"] + r["solve_s"] + r["euler_s"] + r["write_s"]
-        print(f"{method}: {f} frames, {r['joints']} BVH joints, {r['bvh_mb']:.0f} MB of BVH")
-        for step in ("resample", "solve", "euler", "write", "read"):
-            seconds = r[f"{step}_s"]
-            print(f"  {step:<9}{seconds:7.3f} s  {f / seconds:12,.0f} frames/s")
-        print(f"  solve + write (resample, solve, euler, write): {solve_write:.3f} s (target <= 2 s)")
-        print(f"  peak memory: {r['peak_rss_mb']:.0f} MB, of which {r['input_rss_mb']:.0f} MB before "
-              f"converting (Python, numpy, the mapped take) (target <= 400 MB)")
-        ok &= solve_write <= 2.0 and r["peak_rss_mb"] <= 400
+    with tempfile.TemporaryDirectory() as tmp:
+        take = Path(tmp) / "synthetic-1h.ktake"
+        write_take(take, synthetic_take(args.frames))
+        for method in args.method or ["exact", "paper"]:
+            out = str(Path(tmp) / f"{method}.bvh")
+            r = run_child("--convert-child", str(take), method, out)
+            read = run_child("--read-child", out)
+            f, t = r["frames"], r["timings"]
+            total = sum(t[step] for step in STEPS)
+            print(f"{method}: {f} frames, {r['joints']} BVH joints, {r['bvh_mb']:.0f} MB of BVH")
+            for step in STEPS:
+                print(f"  {step:<9}{t[step]:7.3f} s  {f / t[step]:12,.0f} frames/s")
+            print(f"  convert  {total:7.3f} s  {f / total:12,.0f} frames/s  (the steps above; target <= 2 s)")
+            print(f"  peak memory converting: {r['peak_mb']:.0f} MB, of which {r['before_mb']:.0f} MB "
+                  f"before (Python, numpy, scipy, the take's header) (target <= 400 MB)")
+            print(f"  read     {read['read_s']:7.3f} s  {f / read['read_s']:12,.0f} frames/s  "
+                  f"(peak memory {read['peak_mb']:.0f} MB)")
+            ok &= total <= 2.0 and r["peak_mb"] <= 400
     return 0 if ok else 1
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -79,23 +80,51 @@ def check_options(*, method: str, profile: str, units: str, fps: float, rotation
 
 def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: str = "motionbuilder",
                  units: str = "cm", fps: float = 30.0, rotation_order: str = "ZXY",
-                 max_gap_s: float = 0.5) -> Converted:
-    """Solve one dancer (body slot ``body``) of ``motion``; nothing is written."""
+                 max_gap_s: float = 0.5, timings: dict[str, float] | None = None) -> Converted:
+    """Solve one dancer (body slot ``body``) of ``motion``; nothing is written.
+
+    ``timings``, if given, receives the seconds each step took: ``resample``,
+    ``rig``, ``solve`` and ``euler``.
+    """
     check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order)
     rotation_order = rotation_order.upper()
+    clock = _Clock(timings)
     sampled = resample_body(motion, body, fps=fps, max_gap_s=max_gap_s)
+    clock.lap("resample")
     rig = build_rig(motion.joint_set, sampled.positions_m, profile=profile, units=units,
                     rotation_order=rotation_order, valid=sampled.valid)
     p_bvh = camera_to_bvh(sampled.positions_m, units)
+    orientations, report = sampled.orientations_abs, sampled.report
+    # Each whole-take array is dropped as soon as the next step has its own:
+    # for an hour-long take the positions are 50 MB, the quaternions 80 MB.
+    del sampled
+    clock.lap("rig")
     if method == "exact":
-        pose = solve_exact(rig, p_bvh, orientations=sampled.orientations_abs, frame_time_s=1.0 / fps)
+        pose = solve_exact(rig, p_bvh, orientations=orientations, frame_time_s=1.0 / fps)
     else:
-        pose = solve_paper(rig, p_bvh, orientations=sampled.orientations_abs)
-    # The quaternions are dropped once they are Euler angles: an hour-long take's
-    # are 80 MB.
-    return Converted(body=body, rig=rig, root_position=pose.root_position,
-                     euler_deg=pose.euler_deg(rotation_order), frame_time_s=1.0 / fps,
-                     report=sampled.report)
+        pose = solve_paper(rig, p_bvh, orientations=orientations)
+    del p_bvh, orientations
+    clock.lap("solve")
+    root_position = pose.root_position
+    euler_deg = pose.euler_deg(rotation_order)
+    del pose
+    clock.lap("euler")
+    return Converted(body=body, rig=rig, root_position=root_position, euler_deg=euler_deg,
+                     frame_time_s=1.0 / fps, report=report)
+
+
+class _Clock:
+    """Lap times into a dict (or nowhere)."""
+
+    def __init__(self, into: dict[str, float] | None) -> None:
+        self.into = into
+        self.last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        if self.into is not None:
+            self.into[name] = now - self.last
+        self.last = now
 
 
 def output_paths(out: str | os.PathLike, name: str, n_dancers: int) -> list[Path]:

@@ -112,3 +112,15 @@ def test_bad_options_are_one_line(tmp_path, data_dir, args, fragment):
     rc, _, err = run_cli("convert", str(data_dir / "precog-2016/Seq1_1.csv"), "-o",
                          str(tmp_path / "x.bvh"), *args)
     assert rc == 2 and fragment in err and err.count("\n") == 1
+
+
+def test_convert_body_reports_the_time_of_each_step(data_dir):
+    from convert.pipeline import convert_body
+    from kinect.datasets import read_dataset
+
+    motion = read_dataset(data_dir / "msrc-12" / "P1_1_1_p06.csv")
+    timings: dict[str, float] = {}
+    converted = convert_body(motion, 0, timings=timings)
+    assert set(timings) == {"resample", "rig", "solve", "euler"}
+    assert all(seconds > 0 for seconds in timings.values())
+    assert converted.euler_deg.shape == (converted.frames, len(converted.rig), 3)
