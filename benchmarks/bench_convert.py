@@ -115,7 +115,7 @@ def main() -> int:
                 print(f"  {step:<9}{t[step]:7.3f} s  {f / t[step]:12,.0f} frames/s")
             print(f"  convert  {total:7.3f} s  {f / total:12,.0f} frames/s  (the steps above; target <= 2 s)")
             print(f"  peak memory converting: {r['peak_mb']:.0f} MB, of which {r['before_mb']:.0f} MB "
-                  f"before (Python, numpy, scipy, the take's header) (target <= 400 MB)")
+                  f"before (Python, numpy, scipy, the opened take) (target <= 400 MB)")
             print(f"  read     {read['read_s']:7.3f} s  {f / read['read_s']:12,.0f} frames/s  "
                   f"(peak memory {read['peak_mb']:.0f} MB)")
             ok &= total <= 2.0 and r["peak_mb"] <= 400
