@@ -15,6 +15,11 @@ Glossary (names used across dancecap):
           y) written in that order mean the *intrinsic* rotation
           ``Rotation.from_euler("ZXY", [z, x, y], degrees=True)`` (uppercase =
           intrinsic; lowercase would be a different rotation).
+- *components first*: for whole-take work, the same quantities with the
+          component axis leading, vectors (3, ...) and quaternions (4, ...),
+          so that each component is one contiguous array (the ``c_*``
+          kernels below; :func:`components_first` and
+          :func:`components_last` switch views).
 
 Spaces:
 
@@ -111,13 +116,13 @@ def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
 # components).  The solvers keep whole takes in that layout; a constant such as
 # a rest direction is given as (3, 1) so that it broadcasts over frames.
 
-def _first(a: np.ndarray) -> np.ndarray:
-    """(..., k) -> (k, ...) view, float64."""
+def components_first(a: np.ndarray) -> np.ndarray:
+    """(..., k) -> (k, ...) view (float64): a components-last array seen by the kernels."""
     return np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
 
 
-def _last(a: np.ndarray) -> np.ndarray:
-    """(k, ...) -> (..., k) view."""
+def components_last(a: np.ndarray) -> np.ndarray:
+    """(k, ...) -> (..., k) view: a kernel's result seen components last."""
     return np.moveaxis(a, 0, -1)
 
 
@@ -263,19 +268,14 @@ def c_quat_to_euler_deg(Q: np.ndarray, order: str) -> np.ndarray:
 
 def normalize(v: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """(..., 3) -> (unit vectors, (...,) norms); a vector shorter than ``eps`` stays zero."""
-    unit, norm = c_normalize(_first(v), eps)
-    return _last(unit), norm
+    unit, norm = c_normalize(components_first(v), eps)
+    return components_last(unit), norm
 
 
 def quat_multiply(Q1: np.ndarray, Q2: np.ndarray) -> np.ndarray:
     """Hamilton product of xyzw quaternions (..., 4): the rotation Q2 followed by Q1."""
     Q1, Q2 = np.broadcast_arrays(np.asarray(Q1, dtype=np.float64), np.asarray(Q2, dtype=np.float64))
-    return _last(c_quat_multiply(_first(Q1), _first(Q2)))
-
-
-def quat_inverse(Q: np.ndarray) -> np.ndarray:
-    """The inverse (conjugate) of unit xyzw quaternions (..., 4)."""
-    return np.asarray(Q, dtype=np.float64) * [-1.0, -1.0, -1.0, 1.0]
+    return components_last(c_quat_multiply(components_first(Q1), components_first(Q2)))
 
 
 def quat_apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -284,12 +284,12 @@ def quat_apply(Q: np.ndarray, v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     lead = np.broadcast_shapes(Q.shape[:-1], v.shape[:-1])
     Q, v = np.broadcast_to(Q, lead + (4,)), np.broadcast_to(v, lead + (3,))
-    return _last(c_quat_apply(_first(Q), _first(v)))
+    return components_last(c_quat_apply(components_first(Q), components_first(v)))
 
 
 def quat_from_axis_angle(axis: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
     """xyzw (..., 4) of the rotation by ``angle_rad`` (...,) about unit ``axis`` (..., 3)."""
-    return _last(c_quat_from_axis_angle(_first(axis), angle_rad))
+    return components_last(c_quat_from_axis_angle(components_first(axis), angle_rad))
 
 
 def swing_quat(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -298,7 +298,7 @@ def swing_quat(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     ``u`` and ``v`` broadcast against each other (see :func:`c_swing_quat`).
     """
     u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
-    return _last(c_swing_quat(_first(u), _first(v)))
+    return components_last(c_swing_quat(components_first(u), components_first(v)))
 
 
 def _det3(M: np.ndarray) -> np.ndarray:
@@ -348,7 +348,7 @@ def quat_continuous(Q: np.ndarray) -> np.ndarray:
     first axis (the parity of the sign changes of consecutive dot products)
     keeps interpolation and Euler conversion free of jumps.
     """
-    return _last(c_quat_continuous(_first(Q)))
+    return components_last(c_quat_continuous(components_first(Q)))
 
 
 def _wrap_deg(a: np.ndarray) -> np.ndarray:
@@ -404,8 +404,8 @@ def quat_to_euler_continuous(Q: np.ndarray, order: str) -> np.ndarray:
 
     def joint(at: tuple) -> None:
         # Components first: each is one contiguous array (no copy for a solver's Pose).
-        Q_joint = np.ascontiguousarray(_first(Q[at]))
-        out[at] = _last(c_euler_continuous(c_quat_to_euler_deg(Q_joint, order)))
+        Q_joint = np.ascontiguousarray(components_first(Q[at]))
+        out[at] = components_last(c_euler_continuous(c_quat_to_euler_deg(Q_joint, order)))
 
     thread_map(joint, [(slice(None),) + index for index in np.ndindex(Q.shape[1:-1])], len(Q))
     return out

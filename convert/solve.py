@@ -9,12 +9,14 @@ a rig of 24 BVH joints)::
     Pose.local_rotations  (frames, N, 4)   (1800, 24, 4) float64 xyzw, relative to the parent
 
 ``p_bvh`` is already in BVH space (:func:`convert.rig.camera_to_bvh`) and
-finite (gaps filled).  Whole takes are worked on components first (see
-:mod:`convert.rotations`): ``p_bvh`` as (S, 3, frames), which is free for the
-positions :func:`convert.timing.resample_body` gives (they are stored that
-way), and each joint's rotations as (4, frames).  The rotations reproduce the pose under BVH forward
+finite (gaps filled).  The rotations reproduce the pose under BVH forward
 kinematics: ``world_rot[j] = world_rot[parent] @ R_j`` and ``world_pos[j] =
 world_pos[parent] + world_rot[parent] @ offset[j]``.
+
+Whole takes are worked on components first (see :mod:`convert.rotations`):
+``p_bvh`` as (S, 3, frames), which costs no copy for the positions
+:func:`convert.timing.resample_body` gives (they are stored that way), and
+each joint's rotations as (4, frames).
 
 How every joint's world rotation W is found (:func:`solve_exact`), walking
 the rig parents first, one joint at a time and all frames at once:
@@ -65,9 +67,9 @@ from scipy.ndimage import uniform_filter1d
 from convert.errors import ConvertError
 from convert.parallel import thread_map, workers
 from convert.rig import Rig
-from convert.rotations import (_first, c_cross, c_dot, c_normalize, c_quat_apply,
-                               c_quat_continuous, c_quat_from_axis_angle, c_quat_inverse,
-                               c_quat_multiply, c_quat_to_matrix, c_swing_quat,
+from convert.rotations import (c_cross, c_dot, c_normalize, c_quat_apply, c_quat_continuous,
+                               c_quat_from_axis_angle, c_quat_inverse, c_quat_multiply,
+                               c_quat_to_matrix, c_swing_quat, components_first,
                                kabsch_from_covariance, matrix_to_quat, quat_to_euler_continuous)
 
 # Below this |sin| of the angle between a bone and its twist reference, the
@@ -274,7 +276,7 @@ def _fork_rotation(pc: np.ndarray, source: int, aims: list[Aim],
         H += FORK_PRIOR_WEIGHT * R_parent.swapaxes(-1, -2)
     # LAPACK releases the GIL: the frames are shared between threads.
     parts = thread_map(kabsch_from_covariance, np.array_split(H, workers(frames)), frames)
-    return _first(matrix_to_quat(np.concatenate(parts)))
+    return components_first(matrix_to_quat(np.concatenate(parts)))
 
 
 def _bone_rotation(pc: np.ndarray, source: int, aim: Aim, twist: Twist | None,

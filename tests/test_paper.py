@@ -36,6 +36,10 @@ def test_written_triple_is_the_camera_to_bvh_conjugation():
     Q = Rotation.random(50, random_state=22).as_quat()
     a, b, g = paper_euler(Q)
     np.testing.assert_allclose(paper_matrix(-a, b, -g), D @ quat_to_matrix(Q) @ D, atol=1e-12)
+    # The solver's closed-form quaternion of that triple is the same rotation.
+    from convert.paper import _written
+
+    np.testing.assert_allclose(quat_to_matrix(_written(a, b, g).T), paper_matrix(-a, b, -g), atol=1e-12)
 
 
 def test_root_rotation_comes_from_the_orientation_when_given():
