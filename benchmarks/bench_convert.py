@@ -11,7 +11,10 @@ in another child.  Prints frames/s for each step and the targets: the whole
 conversion (resample, rig, solve, Euler angles, write) <= 2 s, its peak
 memory <= 400 MB.
 
-    .venv/bin/python benchmarks/bench_convert.py [--frames N] [--method exact|paper]
+    .venv/bin/python benchmarks/bench_convert.py [--frames N] [--method exact|paper] [--dropout F]
+
+``--dropout 0.02`` loses every joint but the root in 2 % of frames, each
+independently, so that resampling interpolates each joint on its own.
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def synthetic_take(frames: int):
-    from convert.motion import Motion
+def synthetic_take(frames: int, dropout: float = 0.0):
+    """The looped demo dancer; ``dropout``: each joint but the root lost (NaN, not
+    tracked) in that fraction of frames, independently, as a sensor loses joints."""
+    from convert.motion import NOT_TRACKED, Motion
     from kinect.take import open_take
     from resources import DEMO_TAKE
 
@@ -48,8 +53,14 @@ def synthetic_take(frames: int):
     rng = np.random.default_rng(0)
     positions = np.tile(dancer, (loops, 1, 1))[:frames]
     positions += rng.normal(scale=0.002, size=positions.shape).astype(np.float32)
-    return Motion.from_positions(demo.joint_set, positions[:, None], fps_nominal=30.0,
-                                 meta={"source": "synthetic-1h.ktake"})
+    motion = Motion.from_positions(demo.joint_set, positions[:, None], fps_nominal=30.0,
+                                   meta={"source": "synthetic-1h.ktake"})
+    if dropout > 0:
+        lost = rng.random(positions.shape[:2]) < dropout
+        lost[:, 0] = False
+        motion.positions_m[:, 0][lost] = np.nan
+        motion.states[:, 0][lost] = NOT_TRACKED
+    return motion
 
 
 def convert_child(take_path: str, method: str, out: str) -> dict:
@@ -89,6 +100,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=108_000)
     parser.add_argument("--method", choices=("exact", "paper"), action="append")
+    parser.add_argument("--dropout", type=float, default=0.0,
+                        help="fraction of frames in which each joint is lost (default 0)")
     parser.add_argument("--convert-child", nargs=3, help=argparse.SUPPRESS)
     parser.add_argument("--read-child", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -103,7 +116,7 @@ def main() -> int:
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         take = Path(tmp) / "synthetic-1h.ktake"
-        write_take(take, synthetic_take(args.frames))
+        write_take(take, synthetic_take(args.frames, args.dropout))
         for method in args.method or ["exact", "paper"]:
             out = str(Path(tmp) / f"{method}.bvh")
             r = run_child("--convert-child", str(take), method, out)
