@@ -50,7 +50,7 @@ import numpy as np
 from convert.errors import ConvertError
 from convert.motion import TRACKED, Motion
 from convert.rig import Rig
-from convert.rotations import euler_to_matrix
+from convert.rotations import c_euler_to_quat, c_quat_apply, c_quat_multiply
 from convert.skeleton import JointSet
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -150,35 +150,44 @@ def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
     sk = bvh.skeleton
     frames = bvh.n_frames
     motion = bvh.motion
-    rot_world: list[np.ndarray] = []
-    pos_world = np.empty((frames, sk.n_joints, 3))
+    # Components first: positions (joints, 3, frames), rotations (4, frames),
+    # each component one contiguous array; returned as (frames, joints, 3) views.
+    pos = np.empty((sk.n_joints, 3, frames))
+    ends = np.full((sk.n_joints, 3, frames), np.nan)
+    # World rotations (None: the identity) are kept until the last child has used them.
+    rot_world: dict[int, np.ndarray | None] = {}
+    waiting = np.bincount(sk.parents[sk.parents >= 0], minlength=sk.n_joints)
     for j in range(sk.n_joints):
         index = sk.channel_index[j]
         if np.any(index[:3] >= 0):
-            local = np.zeros((frames, 3, 1))
+            local = np.zeros((3, frames))
             for axis in np.flatnonzero(index[:3] >= 0):
-                local[:, axis, 0] = motion[:, index[axis]]
+                local[axis] = motion[:, index[axis]]
         else:
             local = sk.offsets[j][:, None]
         order = sk.rotation_orders[j]
+        rot_local = None
         if order:
             columns = [index[3 + "XYZ".index(axis)] for axis in order]
-            rot_local = euler_to_matrix(motion[:, columns], order)
-        else:
-            rot_local = None
+            rot_local = c_euler_to_quat(motion[:, columns].T, order)
         parent = sk.parents[j]
         if parent < 0:
-            pos_world[:, j] = local[..., 0]
-            rot = rot_local if rot_local is not None else np.broadcast_to(np.eye(3), (frames, 3, 3))
+            pos[j] = local
+            rot = rot_local
         else:
             parent_rot = rot_world[parent]
-            pos_world[:, j] = pos_world[:, parent] + (parent_rot @ local)[..., 0]
-            rot = parent_rot if rot_local is None else parent_rot @ rot_local
-        rot_world.append(rot)
-    end_world = np.full((frames, sk.n_joints, 3), np.nan)
-    for j in np.flatnonzero(np.isfinite(sk.end_sites[:, 0])):
-        end_world[:, j] = pos_world[:, j] + rot_world[j] @ sk.end_sites[j]
-    return pos_world, end_world
+            pos[j] = pos[parent] + (local if parent_rot is None else c_quat_apply(parent_rot, local))
+            rot = parent_rot if rot_local is None else \
+                rot_local if parent_rot is None else c_quat_multiply(parent_rot, rot_local)
+            waiting[parent] -= 1
+            if not waiting[parent]:
+                del rot_world[parent]
+        if np.isfinite(sk.end_sites[j, 0]):
+            end = sk.end_sites[j][:, None]
+            ends[j] = pos[j] + (end if rot is None else c_quat_apply(rot, end))
+        if waiting[j]:
+            rot_world[j] = rot
+    return pos.transpose(2, 0, 1), ends.transpose(2, 0, 1)
 
 
 def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:

@@ -82,22 +82,15 @@ def euler_to_matrix(E_deg: np.ndarray, order: str) -> np.ndarray:
 
     ``order`` names one to three distinct axes (a BVH joint may have fewer
     than three rotation channels).  The result equals
-    ``Rotation.from_euler(order, E_deg, degrees=True).as_matrix()``; it is
-    computed as the product of one scipy rotation per axis because that is
-    several times faster for long recordings than ``from_euler``.
+    ``Rotation.from_euler(order, E_deg, degrees=True).as_matrix()``
+    (computed through :func:`c_euler_to_quat`).
     """
     E_deg = np.asarray(E_deg, dtype=np.float64)
-    order = order.upper()
     if E_deg.shape[-1:] != (len(order),):
         raise ValueError(f"Euler angles for order {order!r} need a last axis of {len(order)}, "
                          f"got shape {E_deg.shape}")
-    R = None
-    for k, axis in enumerate(order):
-        rotvec = np.zeros(E_deg.shape[:-1] + (3,))
-        rotvec[..., "XYZ".index(axis)] = np.radians(E_deg[..., k])
-        R_axis = flat_apply(lambda v: Rotation.from_rotvec(v).as_matrix(), rotvec, 1)
-        R = R_axis if R is None else R @ R_axis
-    return R
+    Q = c_euler_to_quat(components_first(E_deg), order)
+    return np.moveaxis(c_quat_to_matrix(Q), (0, 1), (-2, -1))
 
 
 def matrix_to_euler(R: np.ndarray, order: str) -> np.ndarray:
@@ -233,6 +226,29 @@ def _c_matrix_element(Q: np.ndarray, a: int, b: int) -> np.ndarray:
     c = 3 - a - b
     sign = 1.0 if (b - a) % 3 == 1 else -1.0
     return 2.0 * (Q[a] * Q[b] - sign * Q[c] * w)
+
+
+def c_euler_to_quat(E_deg: np.ndarray, order: str) -> np.ndarray:
+    """Component-first Euler angles (len(order), ...) in degrees, BVH channel ``order``
+    (intrinsic, one to three distinct axes) -> (4, ...) xyzw.
+
+    The rotation R_a(e0) R_b(e1) R_c(e2) is the product of the three axis
+    quaternions, each (sin(e/2) on its axis, cos(e/2)).
+    """
+    order = order.upper()
+    E_deg = np.asarray(E_deg, dtype=np.float64)
+    if len(order) != len(set(order)) or not set(order) <= set("XYZ") or len(E_deg) != len(order):
+        raise ValueError(f"Euler angles for order {order!r} need {len(order)} distinct axes of XYZ "
+                         f"and a component axis of {len(order)}, got shape {E_deg.shape}")
+    Q = np.zeros((4,) + E_deg.shape[1:])
+    Q[3] = 1.0
+    for k, axis in enumerate(order):
+        half = np.radians(E_deg[k]) * 0.5
+        step = np.zeros_like(Q)
+        step[3] = np.cos(half)
+        step["XYZ".index(axis)] = np.sin(half)
+        Q = step if k == 0 else c_quat_multiply(Q, step)
+    return Q
 
 
 def c_quat_to_matrix(Q: np.ndarray) -> np.ndarray:

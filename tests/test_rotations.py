@@ -174,3 +174,16 @@ def test_component_first_swing_of_opposite_and_zero_vectors():
         np.testing.assert_allclose(R[k] @ u[:, k], -u[:, k], atol=1e-12)
     np.testing.assert_allclose(R[2], np.eye(3), atol=1e-12)
     np.testing.assert_allclose(np.sum(Q * Q, axis=0), 1.0)
+
+
+@pytest.mark.parametrize("order", ORDERS + ("Z", "X", "YX", "ZY"))
+def test_euler_to_matrix_is_scipys_from_euler(order):
+    from convert.rotations import euler_to_matrix
+
+    E = np.random.default_rng(16).uniform(-400, 400, (500, len(order)))
+    np.testing.assert_allclose(euler_to_matrix(E, order),
+                               Rotation.from_euler(order, E, degrees=True).as_matrix(), atol=1e-12)
+    # Any leading shape, and a wrong number of angles is a clear error.
+    assert euler_to_matrix(E.reshape(50, 10, -1), order).shape == (50, 10, 3, 3)
+    with pytest.raises(ValueError, match="last axis"):
+        euler_to_matrix(np.zeros((4, len(order) + 1)), order)
