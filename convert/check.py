@@ -42,7 +42,7 @@ from convert.bvh import Bvh, forward_kinematics
 from convert.errors import ConvertError
 from convert.motion import Motion
 from convert.rig import CAMERA_TO_BVH, UNITS_PER_M
-from convert.rotations import euler_to_matrix
+from convert.rotations import c_euler_to_quat
 from convert.timing import dancers, resample_body
 
 FLIP_DEG = 90.0
@@ -147,6 +147,7 @@ def check_bvh(bvh: Bvh, motion: Motion, *, body: int | None = 0, fps: float | No
         fps = file_fps(bvh)
     positions, end_sites = forward_kinematics(bvh)
     points = source_points(positions, end_sites, source, end_source, len(motion.joint_set))
+    del positions, end_sites  # 100 MB an hour; the points are all that is compared
     if not np.any(np.isfinite(points[0, :, 0])):
         raise ConvertError("no BVH joint matches a joint of the input", path=bvh.path)
     bodies = dancers(motion) if body is None else [body]
@@ -184,10 +185,12 @@ def _check_body(bvh: Bvh, motion: Motion, body: int, fps: float, points_bvh: np.
         pooled.append(angle)
 
     seen = valid & mapped
-    absolute = np.linalg.norm(p_bvh - p_in, axis=-1)
+    error = p_bvh - p_in
+    absolute = np.linalg.norm(error, axis=-1)
     root = int(js.roots[0])
-    relative = np.linalg.norm((p_bvh - p_bvh[:, root:root + 1]) - (p_in - p_in[:, root:root + 1]),
-                              axis=-1)
+    # (p_bvh - p_bvh[root]) - (p_in - p_in[root]), from the one difference array.
+    relative = np.linalg.norm(error - error[:, root:root + 1], axis=-1)
+    del error
     relative_seen = seen & seen[:, root:root + 1]
     relative_seen[:, root] = False
 
@@ -236,8 +239,13 @@ def source_points(positions: np.ndarray, end_sites: np.ndarray, source: np.ndarr
     for j in range(n_joints - 1, -1, -1):
         if 0 <= source[j] < n_source:
             column[source[j]] = j
-    both = np.concatenate([positions, end_sites, np.full((frames, 1, 3), np.nan)], axis=1)
-    return both[:, column]
+    # Components first (S, 3, frames), as forward_kinematics stores its results:
+    # each input joint is one contiguous copy, without joining both arrays first.
+    out = np.full((n_source, 3, frames), np.nan)
+    for s in np.flatnonzero(column >= 0):
+        j = column[s]
+        out[s] = (positions[:, j] if j < n_joints else end_sites[:, j - n_joints]).T
+    return out.transpose(2, 0, 1)
 
 
 def units_for_ratio(ratio: float) -> str:
@@ -271,13 +279,13 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _local_rotations(bvh: Bvh, joint: int) -> np.ndarray | None:
-    """(frames, 3, 3) local rotation of ``joint`` from its Euler channels, None without any."""
+    """(frames, 4) xyzw local rotation of ``joint`` from its Euler channels, None without any."""
     sk = bvh.skeleton
     order = sk.rotation_orders[joint]
     if not order:
         return None
     columns = [sk.channel_index[joint, 3 + "XYZ".index(axis)] for axis in order]
-    return euler_to_matrix(bvh.motion[:, columns], order)
+    return c_euler_to_quat(bvh.motion[:, columns].T, order).T
 
 
 def _flips(bvh: Bvh, source: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
@@ -287,18 +295,18 @@ def _flips(bvh: Bvh, source: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
     if n < 2:
         return counts
     for j in range(bvh.skeleton.n_joints):
-        R = _local_rotations(bvh, j)
-        if R is not None:
-            counts[j] = flips_at_joint(R[:n], source[j], p_in, valid, parents)
+        Q = _local_rotations(bvh, j)
+        if Q is not None:
+            counts[j] = flips_at_joint(Q[:n], source[j], p_in, valid, parents)
     return counts
 
 
-def flips_at_joint(R_local: np.ndarray, s: int, p_in: np.ndarray, valid: np.ndarray,
+def flips_at_joint(Q_local: np.ndarray, s: int, p_in: np.ndarray, valid: np.ndarray,
                    parents: np.ndarray) -> int:
     """Frame pairs where one joint's local rotation turns by more than FLIP_DEG
     while the input does not.
 
-    ``R_local`` (frames, 3, 3) the joint's local rotations; ``s`` its source
+    ``Q_local`` (frames, 4) the joint's local rotations (xyzw); ``s`` its source
     joint (-1: none, always counted); ``p_in`` (frames, S, 3) and ``valid``
     (frames, S) the input on the same time grid; ``parents`` the input's parent
     table.  The input turn is the sum of the two largest turns among the bones
@@ -307,9 +315,11 @@ def flips_at_joint(R_local: np.ndarray, s: int, p_in: np.ndarray, valid: np.ndar
     at most the sum of their turns.  A pair counts only where those joints are
     observed in both frames.
     """
-    turn = np.einsum("fji,fjk->fik", R_local[:-1], R_local[1:])
-    cos = np.clip((np.trace(turn, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    candidate = np.degrees(np.arccos(cos)) > FLIP_DEG
+    # The turn between consecutive frames: 2 acos |q0 . q1| (either sign is the same rotation).
+    Q = np.asarray(Q_local, dtype=np.float64)
+    dot = np.abs(np.sum(Q[:-1] * Q[1:], axis=-1)) / (np.linalg.norm(Q[:-1], axis=-1)
+                                                     * np.linalg.norm(Q[1:], axis=-1))
+    candidate = np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0))) > FLIP_DEG
     if 0 <= s < p_in.shape[1]:
         children = np.flatnonzero(parents == s)
         involved = np.concatenate([[s], children])

@@ -118,8 +118,8 @@ def direction_errors(rig: Rig, p_bvh: np.ndarray, pose: Pose, valid=None, *, thr
 def flips(rig: Rig, p_bvh: np.ndarray, pose: Pose, valid=None) -> int:
     """Flips by convert.check's definition, over all joints of the rig."""
     valid = np.ones(p_bvh.shape[:2], bool) if valid is None else valid
-    R = quat_to_matrix(pose.local_rotations)
-    return sum(flips_at_joint(R[:, j], int(rig.source[j]), p_bvh, valid, rig.joint_set.parents)
+    return sum(flips_at_joint(pose.local_rotations[:, j], int(rig.source[j]), p_bvh, valid,
+                              rig.joint_set.parents)
                for j in range(len(rig)))
 
 
