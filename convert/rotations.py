@@ -124,11 +124,22 @@ def c_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def _rows(n: int, *parts: np.ndarray) -> np.ndarray:
+    """An empty (n, ...) float64 array for rows shaped like the broadcast of ``parts``."""
+    return np.empty((n,) + np.broadcast_shapes(*(np.shape(p) for p in parts)))
+
+
 def c_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross products of component-first vectors (3, ...) -> (3, ...)."""
     a0, a1, a2 = a
     b0, b1, b2 = b
-    return np.stack(np.broadcast_arrays(a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+    # Each row is written in place: no temporary rows to stack.
+    out = _rows(3, a0, b0)
+    # (out[k, ...] stays an array, a writable view, even for single vectors.)
+    np.subtract(a1 * b2, a2 * b1, out=out[0, ...])
+    np.subtract(a2 * b0, a0 * b2, out=out[1, ...])
+    np.subtract(a0 * b1, a1 * b0, out=out[2, ...])
+    return out
 
 
 def c_normalize(v: np.ndarray, eps: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -141,10 +152,26 @@ def c_quat_multiply(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """Hamilton product of component-first xyzw quaternions (4, ...): B followed by A."""
     x1, y1, z1, w1 = A
     x2, y2, z2, w2 = B
-    return np.stack(np.broadcast_arrays(w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                                        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                                        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                                        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2))
+    out = _rows(4, x1, x2)
+    # (out[k, ...] stays an array, a writable view, even for a single quaternion.)
+    x, y, z, w = (out[k, ...] for k in range(4))
+    np.multiply(w1, x2, out=x)
+    x += x1 * w2
+    x += y1 * z2
+    x -= z1 * y2
+    np.multiply(w1, y2, out=y)
+    y -= x1 * z2
+    y += y1 * w2
+    y += z1 * x2
+    np.multiply(w1, z2, out=z)
+    z += x1 * y2
+    z -= y1 * x2
+    z += z1 * w2
+    np.multiply(w1, w2, out=w)
+    w -= x1 * x2
+    w -= y1 * y2
+    w -= z1 * z2
+    return out
 
 
 def c_quat_inverse(Q: np.ndarray) -> np.ndarray:
