@@ -1,8 +1,9 @@
 """Threads for whole-take array work.
 
 numpy's ufuncs and LAPACK release the GIL on large arrays, so independent
-pieces of a conversion (the root's subtrees, halves of a batched SVD, the
-Euler angles of each joint) run on several cores from plain threads, without
+pieces of a conversion (the joints of a skeleton once their parent is solved,
+halves of a batched SVD, the Euler angles of each joint) run on several
+cores from plain threads, without
 copying the take to other processes.  Small inputs (the live preview's single
 frames) stay on the calling thread, where a pool would cost more than it
 saves.
@@ -11,7 +12,7 @@ saves.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from typing import Callable, Iterable, TypeVar
 
 T = TypeVar("T")
@@ -43,3 +44,46 @@ def thread_map(fn: Callable[[T], R], items: Iterable[T], frames: int) -> list[R]
         return [fn(item) for item in items]
     with ThreadPoolExecutor(max_workers=n) as pool:
         return list(pool.map(fn, items))
+
+
+def run_tree(task: Callable[[int, R | None], R], parents, frames: int) -> None:
+    """Call ``task(j, result of j's parent)`` for every node j of a forest.
+
+    ``parents[j]`` is j's parent, negative for a root, which gets None.  A node
+    runs once its parent has finished; the children of a finished node run in
+    parallel on :func:`workers` threads, the one with the longest chain below
+    it first (so the critical path starts early).  A result is held only until
+    the node's children have started with it.  On one thread the nodes run
+    depth first, children in index order.  An exception in any node is raised
+    here, after the nodes already running have finished.
+    """
+    parents = [int(p) for p in parents]
+    children: list[list[int]] = [[] for _ in parents]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    roots = [j for j, p in enumerate(parents) if p < 0]
+    if workers(frames) < 2:
+        def visit(j: int, inherited) -> None:
+            result = task(j, inherited)
+            for c in children[j]:
+                visit(c, result)
+
+        for root in roots:
+            visit(root, None)
+        return
+    height = [_height(j, children) for j in range(len(parents))]
+    with ThreadPoolExecutor(max_workers=workers(frames)) as pool:
+        pending = {pool.submit(task, root, None): root for root in roots}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                j = pending.pop(future)
+                result = future.result()
+                for c in sorted(children[j], key=height.__getitem__, reverse=True):
+                    pending[pool.submit(task, c, result)] = c
+
+
+def _height(j: int, children: list[list[int]]) -> int:
+    """Length of the longest chain of descendants below node ``j``."""
+    return max((1 + _height(c, children) for c in children[j]), default=0)

@@ -65,7 +65,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from convert.errors import ConvertError
-from convert.parallel import thread_map, workers
+from convert.parallel import run_tree, thread_map, workers
 from convert.rig import Rig
 from convert.rotations import (c_cross, c_dot, c_normalize, c_quat_apply, c_quat_continuous,
                                c_quat_from_axis_angle, c_quat_inverse, c_quat_multiply,
@@ -280,8 +280,10 @@ def _fork_rotation(pc: np.ndarray, source: int, aims: list[Aim],
 
 
 def _bone_rotation(pc: np.ndarray, source: int, aim: Aim, twist: Twist | None,
-                   W_parent: np.ndarray | None, sigma_frames: float) -> tuple[np.ndarray, np.ndarray]:
-    """(world, local) rotations (4, frames) of a joint with one aim."""
+                   W_parent: np.ndarray | None, sigma_frames: float,
+                   need_world: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+    """(world, local) rotations (4, frames) of a joint with one aim; the world one
+    may be None unless ``need_world`` (a joint without children does not need it)."""
     v = pc[aim.target] - pc[source]
     rest = _unit(aim.rest)
     if twist is not None:
@@ -297,7 +299,7 @@ def _bone_rotation(pc: np.ndarray, source: int, aim: Aim, twist: Twist | None,
     swing = c_swing_quat(rest, v if W_parent is None else c_quat_apply(c_quat_inverse(W_parent), v))
     W = swing if W_parent is None else c_quat_multiply(W_parent, swing)
     twist_q = c_quat_from_axis_angle(rest, _transported_twist(W, v, rest, sigma_frames))
-    return c_quat_multiply(W, twist_q), c_quat_multiply(swing, twist_q)
+    return (c_quat_multiply(W, twist_q) if need_world else None), c_quat_multiply(swing, twist_q)
 
 
 def _transported_twist(W: np.ndarray, v: np.ndarray, rest: np.ndarray, sigma_frames: float) -> np.ndarray:
@@ -357,40 +359,26 @@ def solve_exact(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None 
     # Local rotations joint by joint, components first; the Pose sees them as (frames, n, 4).
     Qc = np.empty((n, 4, frames))
 
-    def solve_joints(joints: range, world: dict[int, np.ndarray | None]) -> None:
-        # World rotations (4, frames) are kept only until the last child has used them.
-        waiting = {j: int(np.count_nonzero(rig.parents == j)) for j in joints}
-        for j in joints:
-            parent = int(rig.parents[j])
-            W_parent = world.get(parent)
-            source = int(rig.source[j])
-            if len(aims[j]) > 1 and (W_parent is None or mirrored_pair(rig, aims[j]) is not None):
-                W = _fork_rotation(pc, source, aims[j], W_parent)
-                local = W if W_parent is None else c_quat_multiply(c_quat_inverse(W_parent), W)
-            elif aims[j]:
-                # A fork without a left/right pair (a Kinect v2 wrist: hand and thumb)
-                # follows its first bone; the thumb's branch joint points the thumb.
-                W, local = _bone_rotation(pc, source, aims[j][0], twists[j], W_parent, sigma_frames)
-            else:
-                W, local = W_parent, None
-            if local is None:
-                Qc[j] = np.array([0.0, 0.0, 0.0, 1.0])[:, None]
-            else:
-                Qc[j] = c_quat_continuous(local)
-            if waiting[j]:
-                world[j] = W
-            if parent in waiting:
-                waiting[parent] -= 1
-                if not waiting[parent]:
-                    del world[parent]
+    has_children = np.bincount(rig.parents[rig.parents >= 0], minlength=n) > 0
 
-    root_world: dict[int, np.ndarray | None] = {}
-    solve_joints(range(0, 1), root_world)
-    # The root's subtrees are independent and contiguous in depth-first order;
-    # numpy releases the GIL on whole-take arrays, so two threads share them,
-    # the largest subtree first.
-    starts = [int(c) for c in rig.children(0)]
-    subtrees = [range(a, b) for a, b in zip(starts, starts[1:] + [n])]
-    subtrees.sort(key=len, reverse=True)
-    thread_map(lambda joints: solve_joints(joints, dict(root_world)), subtrees, frames)
+    def solve_joint(j: int, W_parent: np.ndarray | None) -> np.ndarray | None:
+        """Joint j's local rotation into Qc; returns its world rotation (4, frames) for
+        its children (None: the identity)."""
+        source = int(rig.source[j])
+        if len(aims[j]) > 1 and (W_parent is None or mirrored_pair(rig, aims[j]) is not None):
+            W = _fork_rotation(pc, source, aims[j], W_parent)
+            local = W if W_parent is None else c_quat_multiply(c_quat_inverse(W_parent), W)
+        elif aims[j]:
+            # A fork without a left/right pair (a Kinect v2 wrist: hand and thumb)
+            # follows its first bone; the thumb's branch joint points the thumb.
+            W, local = _bone_rotation(pc, source, aims[j][0], twists[j], W_parent, sigma_frames,
+                                      need_world=has_children[j])
+        else:
+            W, local = W_parent, None
+        Qc[j] = np.array([0.0, 0.0, 0.0, 1.0])[:, None] if local is None else c_quat_continuous(local)
+        return W
+
+    # Each joint once its parent is solved; numpy releases the GIL on whole-take
+    # arrays, so the branches of the skeleton share the cores.
+    run_tree(solve_joint, rig.parents, frames)
     return Pose(p[:, rig.source[0]].copy(), Qc.transpose(2, 0, 1))

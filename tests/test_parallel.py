@@ -48,3 +48,44 @@ def test_an_exception_in_a_piece_is_raised(monkeypatch):
 
     with pytest.raises(ValueError, match="piece 3"):
         thread_map(piece, range(6), MIN_FRAMES)
+
+
+# A forest: 0 -> (1 -> (2, 3), 4), 5 -> 6
+PARENTS = [-1, 0, 1, 1, 0, -1, 5]
+
+
+@pytest.mark.parametrize("cpus", [1, 2])
+def test_run_tree_gives_each_node_its_parents_result(monkeypatch, cpus):
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: cpus)
+    done, got = [], {}
+    lock = threading.Lock()
+
+    def task(j, inherited):
+        with lock:
+            got[j] = inherited
+            done.append(j)
+        return f"r{j}"
+
+    parallel.run_tree(task, PARENTS, MIN_FRAMES)
+    assert sorted(done) == list(range(len(PARENTS)))
+    for j, p in enumerate(PARENTS):
+        assert got[j] == (None if p < 0 else f"r{p}")
+        if p >= 0:
+            assert done.index(p) < done.index(j)
+    if cpus == 1:
+        assert done == [0, 1, 2, 3, 4, 5, 6]  # depth first, on the calling thread
+
+
+def test_run_tree_raises_a_nodes_exception_and_skips_its_children(monkeypatch):
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    ran = []
+
+    def task(j, inherited):
+        ran.append(j)
+        if j == 1:
+            raise RuntimeError("node 1")
+        return j
+
+    with pytest.raises(RuntimeError, match="node 1"):
+        parallel.run_tree(task, PARENTS, MIN_FRAMES)
+    assert not {2, 3} & set(ran)
