@@ -111,11 +111,18 @@ def test_ten_minute_take_at_speed_100_is_on_schedule_without_drift():
     assert abs(np.median(errors_s[-1800:])) < 0.001
     assert abs(np.median(errors_s[:1800])) < 0.001
     # Not "every frame": at 3000 frames/s the thread never sleeps, and this
-    # shared 2-vCPU VM takes the CPU away (host steal time) for 5-15 ms a few
-    # times a minute; the frames due then are late by the stall, and the
-    # source catches up.  Drift or a systematic oversleep would be far more.
+    # shared 2-vCPU VM takes the CPU away (host steal time, or another
+    # thread's long GIL hold in a busy test process) for 5-15 ms a few times a
+    # minute; the ~15-45 frames due then are late by the stall, and the source
+    # catches up.  So stalls are checked, not frames: each run of late frames
+    # is caught up within 50 ms (150 frames at this speed), and they add up to
+    # a small part of the take.  Drift or a systematic oversleep would make
+    # most frames late.
     late = np.abs(errors_s) > TOLERANCE_S
-    assert late.mean() <= 0.01, f"{late.sum()} frames off by more than 5 ms"
+    edges = np.diff(np.concatenate([[0], late.astype(np.int8), [0]]))
+    runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    assert runs.max(initial=0) <= 150, f"a stall of {runs.max()} late frames was not caught up"
+    assert late.mean() <= 0.05, f"{late.sum()} frames off by more than 5 ms"
     assert np.abs(errors_s).max() < 0.05
 
 
