@@ -38,7 +38,6 @@ from __future__ import annotations
 import io
 import os
 import re
-import tempfile
 import warnings
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
@@ -47,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from convert.errors import ConvertError
+from convert.errors import ConvertError, OutputExists
+from convert.fileio import atomic_write
 from convert.motion import TRACKED, Motion
 from convert.rig import Rig
 from convert.rotations import c_euler_to_quat, c_quat_apply, c_quat_multiply
@@ -695,52 +695,22 @@ def format_bvh(rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray,
 
 def write_bvh(path: str | os.PathLike, rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray,
               frame_time_s: float, *, overwrite: bool = False) -> None:
-    """Write :func:`format_bvh`'s text to ``path`` atomically.
+    """Write :func:`format_bvh`'s text to ``path`` atomically (:func:`convert.fileio.atomic_write`).
 
-    The file is written to a temporary file in the same folder, flushed to
-    disk and then moved into place, so ``path`` is never left half-written.
-    An existing file is replaced only with ``overwrite=True``; otherwise, and
-    for any I/O failure, ConvertError names the file.
+    ``path`` is never left half-written, and gets the permissions a plain
+    ``open()`` would give it.  An existing file is replaced only with
+    ``overwrite=True``; otherwise OutputExists.  Any I/O failure is a
+    ConvertError naming the file.
     """
     path = Path(path)
     if not overwrite and path.exists():
-        raise ConvertError("file exists (not overwriting)", path=path)
+        raise OutputExists("already exists", path=path)
     chunks = _bvh_chunks(rig, root_position, euler_deg, frame_time_s)
     header = next(chunks)  # validates the input before any file is created
     try:
-        with tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=f".{path.name}.",
-                                         suffix=".tmp", delete=False) as f:
-            temp = Path(f.name)
-            try:
-                f.write(header)
-                for chunk in chunks:
-                    f.write(chunk)
-                f.flush()
-                os.fsync(f.fileno())
-            except BaseException:
-                f.close()
-                temp.unlink(missing_ok=True)
-                raise
-        _move_into_place(temp, path, overwrite)
+        with atomic_write(path, overwrite=overwrite) as f:
+            f.write(header)
+            for chunk in chunks:
+                f.write(chunk)
     except OSError as exc:
         raise ConvertError(f"cannot write: {exc.strerror or exc}", path=path) from None
-
-
-def _move_into_place(temp: Path, path: Path, overwrite: bool) -> None:
-    """Rename ``temp`` to ``path``; without ``overwrite``, never replace an existing file."""
-    try:
-        if overwrite:
-            os.replace(temp, path)
-            return
-        try:
-            # A hard link fails if the target exists, so no other writer is clobbered.
-            os.link(temp, path)
-        except FileExistsError:
-            raise ConvertError("file exists (not overwriting)", path=path) from None
-        except OSError:
-            # No hard links on this file system: check, then rename.
-            if path.exists():
-                raise ConvertError("file exists (not overwriting)", path=path) from None
-            os.replace(temp, path)
-    finally:
-        temp.unlink(missing_ok=True)

@@ -35,3 +35,11 @@ class DancecapError(Exception):
 
 class ConvertError(DancecapError):
     """Bad motion data or a malformed BVH file."""
+
+
+class OutputExists(ConvertError):
+    """A file that would be written exists and replacing it was not asked for.
+
+    The message names no command-line flag: the CLI adds its own hint and the
+    app asks the user what to do.
+    """
