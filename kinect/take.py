@@ -71,6 +71,7 @@ from convert.motion import Frame, Motion
 from convert.skeleton import JointSet
 from kinect.errors import KinectError
 
+TAKE_SUFFIX = ".ktake"  # what dancecap names its takes; the content, not the name, identifies one
 MAGIC = b"KTAKE\r\n\x1a"
 VERSION = 1
 RECORD_MARKER = 0x4D52464B  # b"KFRM" as a little-endian u32
