@@ -84,6 +84,7 @@ import numpy as np
 
 from convert.errors import ConvertError
 from convert.rig import UNITS_PER_M, Rig, camera_to_bvh
+from convert.rotations import check_rotation_order
 from convert.skeleton import JOINT_SETS, KINECT_V1, KINECT_V2, NITE2, JointSet
 
 PROFILES = ("motionbuilder", "kinect")
@@ -91,8 +92,6 @@ PROFILES = ("motionbuilder", "kinect")
 # An End Site without a source joint extends its leaf's bone by this fraction
 # of the bone's length (half a head, half a foot, half a thumb).
 END_SITE_FRACTION = 0.5
-
-_ROTATION_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 # Rest directions in BVH space (Y up, facing +Z, the dancer's left is +X).
 _UP, _DOWN, _LEFT, _RIGHT, _FORWARD = (0, 1, 0), (0, -1, 0), (1, 0, 0), (-1, 0, 0), (0, 0, 1)
@@ -264,10 +263,7 @@ def build_rig(joint_set: JointSet, positions_m: np.ndarray, *, profile: str = "m
     table = _table(joint_set, profile)
     if units not in UNITS_PER_M:
         raise ConvertError(f"unknown units {units!r} (known: {', '.join(UNITS_PER_M)})")
-    order = str(rotation_order).upper()
-    if order not in _ROTATION_ORDERS:
-        raise ConvertError(f"rotation order must be one of {', '.join(_ROTATION_ORDERS)}, "
-                           f"got {rotation_order!r}")
+    order = check_rotation_order(rotation_order)
     p = np.asarray(positions_m, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(joint_set), 3):
         raise ConvertError(f"positions for joint set {joint_set.name!r} must be "

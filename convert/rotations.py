@@ -30,16 +30,30 @@ Spaces:
 
 from __future__ import annotations
 
+from itertools import permutations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from convert.errors import ConvertError
 from convert.parallel import thread_map
+
+# The BVH rotation channel orders dancecap writes: every order of three distinct axes.
+ROTATION_ORDERS = tuple("".join(axes) for axes in permutations("XYZ"))
 
 # Maps a Z-up right-handed frame (x, y, z) onto a Y-up right-handed one: (x, z, -y).
 R_ZUP_TO_YUP = np.array([[1.0, 0.0, 0.0],
                          [0.0, 0.0, 1.0],
                          [0.0, -1.0, 0.0]])
+
+
+def check_rotation_order(order: str) -> str:
+    """``order`` uppercased if it is one of :data:`ROTATION_ORDERS`; ConvertError otherwise."""
+    upper = str(order).upper()
+    if upper not in ROTATION_ORDERS:
+        raise ConvertError(f"rotation order must be one of {', '.join(ROTATION_ORDERS)}, "
+                           f"not {order!r}")
+    return upper
 
 
 def quat_wxyz_to_xyzw(Q_wxyz: np.ndarray) -> np.ndarray:

@@ -6,12 +6,29 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from convert.rotations import (c_quat_apply, c_quat_multiply, c_quat_to_euler_deg,
-                               c_quat_to_matrix, c_swing_quat, frame_from_two_vectors, kabsch,
-                               quat_apply, quat_continuous, quat_multiply,
-                               quat_to_euler_continuous, swing_quat)
+from convert.errors import ConvertError
+from convert.rotations import (ROTATION_ORDERS, c_quat_apply, c_quat_multiply, c_quat_to_euler_deg,
+                               c_quat_to_matrix, c_swing_quat, check_rotation_order,
+                               frame_from_two_vectors, kabsch, quat_apply, quat_continuous,
+                               quat_multiply, quat_to_euler_continuous, swing_quat)
 
 ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
+
+
+def test_rotation_orders_are_the_six_orders_of_three_axes():
+    assert sorted(ROTATION_ORDERS) == sorted(ORDERS) and len(set(ROTATION_ORDERS)) == 6
+
+
+@pytest.mark.parametrize("given, expected", [("zxy", "ZXY"), ("YxZ", "YXZ"), ("XYZ", "XYZ")])
+def test_check_rotation_order_uppercases(given, expected):
+    assert check_rotation_order(given) == expected
+
+
+@pytest.mark.parametrize("bad", ["XXY", "XY", "ZXYZ", "", "abc", 3])
+def test_check_rotation_order_refuses_anything_else(bad):
+    with pytest.raises(ConvertError, match=r"rotation order must be one of XYZ, XZY, YXZ, YZX, "
+                                           r"ZXY, ZYX, not "):
+        check_rotation_order(bad)
 
 
 def _angle_deg(R1, R2):
