@@ -9,8 +9,11 @@
    method: :func:`convert.paper.solve_paper`) turns them into joint rotations.
 4. :func:`convert.bvh.write_bvh` writes Euler angles in the rig's channel order.
 
-The UI layers call :func:`convert_to_bvh_files`; ``progress`` and ``cancel``
-let a background worker report and stop it between steps and dancers.
+The choices (:data:`METHODS`, :data:`PROFILES`, :data:`UNITS`,
+:data:`ROTATION_ORDERS`) are defined once and imported by the CLI and the app.
+:func:`convert_steps` is the conversion as a generator of progress steps (for
+a cancellable worker); :func:`convert_to_bvh_files` runs it with ``progress``
+and ``cancel`` callbacks.
 """
 
 from __future__ import annotations
@@ -20,21 +23,27 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Generator
 
 import numpy as np
 
 from convert.bvh import write_bvh
-from convert.errors import ConvertError
+from convert.errors import ConvertError, OutputExists
 from convert.motion import Motion
+from convert.names import BVH_SUFFIX, bvh_paths
 from convert.paper import solve_paper
 from convert.profiles import PROFILES, build_rig
 from convert.rig import UNITS_PER_M, Rig, camera_to_bvh
+from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.solve import solve_exact
 from convert.timing import FillReport, dancers, resample_body
 
-METHODS = {"exact": solve_exact, "paper": solve_paper}
+# The choices of a conversion, for the CLI and the app to offer.
+METHODS = ("exact", "paper")
 UNITS = tuple(UNITS_PER_M)
+
+__all__ = ["METHODS", "PROFILES", "UNITS", "ROTATION_ORDERS", "Cancelled", "Converted",
+           "check_options", "convert_body", "convert_steps", "convert_to_bvh_files", "output_paths"]
 
 Progress = Callable[[float, str], None]
 
@@ -74,8 +83,7 @@ def check_options(*, method: str, profile: str, units: str, fps: float, rotation
         raise ConvertError(f"unknown units {units!r} (choose from {', '.join(UNITS)})")
     if not fps > 0:
         raise ConvertError(f"the frame rate must be positive, not {fps}")
-    if sorted(rotation_order.upper()) != ["X", "Y", "Z"]:
-        raise ConvertError(f"rotation order must be a permutation of XYZ, not {rotation_order!r}")
+    check_rotation_order(rotation_order)
 
 
 def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: str = "motionbuilder",
@@ -87,7 +95,7 @@ def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: s
     ``rig``, ``solve`` and ``euler``.
     """
     check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order)
-    rotation_order = rotation_order.upper()
+    rotation_order = check_rotation_order(rotation_order)
     clock = _Clock(timings)
     sampled = resample_body(motion, body, fps=fps, max_gap_s=max_gap_s)
     clock.lap("resample")
@@ -130,31 +138,37 @@ class _Clock:
 def output_paths(out: str | os.PathLike, name: str, n_dancers: int) -> list[Path]:
     """Where the BVH files go: ``out`` is a file (``x.bvh``) or an existing folder.
 
-    One dancer gives ``x.bvh`` (or ``folder/NAME.bvh``); several give
-    ``x_dancer1.bvh``, ``x_dancer2.bvh``, ...
+    A folder gets ``NAME.bvh`` for one dancer and ``NAME_dancerK.bvh`` for
+    several; a file ``x.bvh`` gives the stem ``x`` in its folder, which must
+    exist (see :func:`convert.names.bvh_paths`).
     """
     out = Path(out)
     if out.is_dir():
-        stem, folder = name, out
-    else:
-        stem, folder = (out.stem if out.suffix.lower() == ".bvh" else out.name), out.parent
-        if not folder.is_dir():
-            raise ConvertError("folder does not exist", path=folder)
-    if n_dancers == 1:
-        return [folder / f"{stem}.bvh"]
-    return [folder / f"{stem}_dancer{k}.bvh" for k in range(1, n_dancers + 1)]
+        return bvh_paths(out, name, n_dancers)
+    folder = out.parent
+    if not folder.is_dir():
+        raise ConvertError("folder does not exist", path=folder)
+    return bvh_paths(folder, out.stem if out.suffix.lower() == BVH_SUFFIX else out.name, n_dancers)
 
 
-def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
-                         method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
-                         fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
-                         overwrite: bool = False, progress: Progress | None = None,
-                         cancel: threading.Event | None = None) -> list[Converted]:
-    """Convert every dancer of ``motion`` to a BVH file; returns them with their paths.
+def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
+                  method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
+                  fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
+                  overwrite: bool = False) -> Generator[tuple[float, str], None, list[Converted]]:
+    """Convert every dancer of ``motion`` to a BVH file, one step at a time.
+
+    Yields ``(fraction done 0..1, what comes next)`` before each dancer's
+    solve and before each file is written, then ``(1.0, "done")``; returns
+    (as StopIteration's value) the dancers with their paths.  Closing the
+    generator at a yield stops it there: the files already written stay
+    whole, nothing of the dancer in progress is written.  This is the form a
+    cancellable worker runs (superqt's ``thread_worker`` stops a generator
+    between yields); :func:`convert_to_bvh_files` drives it with callbacks.
 
     ``name`` is the file stem when ``out`` is a folder (default: the source
     file's stem, else ``take``).  Existing files are not replaced unless
-    ``overwrite``; all paths are checked before anything is written.
+    ``overwrite``: every path is checked before anything is written, and
+    OutputExists names the first that exists.
     """
     check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order)
     bodies = dancers(motion)
@@ -168,23 +182,43 @@ def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | 
     if not overwrite:
         for path in paths:
             if path.exists():
-                raise ConvertError("already exists (use --force to replace it)", path=path)
+                raise OutputExists("already exists", path=path)
     results = []
     steps = 2 * len(bodies)
     for k, (body, path) in enumerate(zip(bodies, paths)):
-        if cancel is not None and cancel.is_set():
-            raise Cancelled()
-        if progress:
-            progress(2 * k / steps, f"solving dancer {k + 1} of {len(bodies)}")
+        yield 2 * k / steps, f"solving dancer {k + 1} of {len(bodies)}"
         converted = convert_body(motion, body, method=method, profile=profile, units=units, fps=fps,
                                  rotation_order=rotation_order, max_gap_s=max_gap_s)
-        if cancel is not None and cancel.is_set():
-            raise Cancelled()
-        if progress:
-            progress((2 * k + 1) / steps, f"writing {path.name}")
+        yield (2 * k + 1) / steps, f"writing {path.name}"
         write_bvh(path, converted.rig, converted.root_position, converted.euler_deg,
                   converted.frame_time_s, overwrite=overwrite)
         results.append(replace(converted, path=path))
-    if progress:
-        progress(1.0, "done")
+    yield 1.0, "done"
     return results
+
+
+def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
+                         method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
+                         fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
+                         overwrite: bool = False, progress: Progress | None = None,
+                         cancel: threading.Event | None = None) -> list[Converted]:
+    """:func:`convert_steps` run to the end; returns the dancers with their paths.
+
+    Each step is passed to ``progress(fraction, what)``; when ``cancel`` is
+    set at a step before the last, the conversion stops there with
+    :class:`Cancelled` (files already written stay, as in convert_steps).
+    """
+    steps = convert_steps(motion, out, name=name, method=method, profile=profile, units=units,
+                          fps=fps, rotation_order=rotation_order, max_gap_s=max_gap_s,
+                          overwrite=overwrite)
+    try:
+        while True:
+            fraction, what = next(steps)
+            if progress:
+                progress(fraction, what)
+            if fraction < 1.0 and cancel is not None and cancel.is_set():
+                raise Cancelled()
+    except StopIteration as stop:
+        return stop.value
+    finally:
+        steps.close()
