@@ -165,11 +165,7 @@ def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
                 local[axis] = motion[:, index[axis]]
         else:
             local = sk.offsets[j][:, None]
-        order = sk.rotation_orders[j]
-        rot_local = None
-        if order:
-            columns = [index[3 + "XYZ".index(axis)] for axis in order]
-            rot_local = c_euler_to_quat(motion[:, columns].T, order)
+        rot_local = joint_rotations(bvh, j)
         parent = sk.parents[j]
         if parent < 0:
             pos[j] = local
@@ -188,6 +184,17 @@ def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
         if waiting[j]:
             rot_world[j] = rot
     return pos.transpose(2, 0, 1), ends.transpose(2, 0, 1)
+
+
+def joint_rotations(bvh: Bvh, joint: int) -> np.ndarray | None:
+    """(4, frames) components-first xyzw rotation of ``joint`` relative to its parent,
+    from its rotation channels (intrinsic, in file order); None without any."""
+    sk = bvh.skeleton
+    order = sk.rotation_orders[joint]
+    if not order:
+        return None
+    columns = [sk.channel_index[joint, 3 + "XYZ".index(axis)] for axis in order]
+    return c_euler_to_quat(bvh.motion[:, columns].T, order)
 
 
 def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:

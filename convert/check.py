@@ -26,8 +26,8 @@ nearest whole rate when the frame time is that rate's, rounded to six
 decimals (``0.033333`` is 30 fps), so that a rounded frame time does not
 slide the grid.
 
-Units: the BVH's positions are turned back to camera-space metres with the
-inverse of :func:`convert.rig.camera_to_bvh`.  The units (``cm`` or ``m``)
+Units: the BVH's positions are turned back to camera-space metres with
+:func:`convert.rig.bvh_to_camera`.  The units (``cm`` or ``m``)
 are detected from the median ratio of the BVH's bone lengths to the
 input's, or given with ``units=``; the measured ratio is reported.
 """
@@ -38,11 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from convert.bvh import Bvh, forward_kinematics
+from convert.bvh import Bvh, forward_kinematics, joint_rotations
 from convert.errors import ConvertError
 from convert.motion import Motion
-from convert.rig import CAMERA_TO_BVH, UNITS_PER_M
-from convert.rotations import c_euler_to_quat
+from convert.rig import bvh_to_camera, check_units, units_for_ratio
 from convert.timing import dancers, resample_body
 
 FLIP_DEG = 90.0
@@ -139,8 +138,8 @@ def check_bvh(bvh: Bvh, motion: Motion, *, body: int | None = 0, fps: float | No
     if source.shape != (sk.n_joints,) or end_source.shape != (sk.n_joints,):
         raise ConvertError(f"the joint mapping needs {sk.n_joints} entries per array, got "
                            f"{source.shape} and {end_source.shape}", path=bvh.path)
-    if units is not None and units not in UNITS_PER_M:
-        raise ConvertError(f"unknown units {units!r} (choose from {', '.join(UNITS_PER_M)})")
+    if units is not None:
+        check_units(units)
     if bvh.n_frames == 0:
         raise ConvertError("the BVH file has no frames to check", path=bvh.path)
     if fps is None:
@@ -175,7 +174,7 @@ def _check_body(bvh: Bvh, motion: Motion, body: int, fps: float, points_bvh: np.
     ratio = scale_ratio(points_bvh, p_in, valid, bones[in_bvh], bvh.path)
     if units is None:
         units = units_for_ratio(ratio)
-    p_bvh = points_bvh * (np.diag(CAMERA_TO_BVH) / UNITS_PER_M[units])
+    p_bvh = bvh_to_camera(points_bvh, units)
 
     bone_stats, pooled = {}, []
     for parent, child in bones[in_bvh]:
@@ -248,11 +247,6 @@ def source_points(positions: np.ndarray, end_sites: np.ndarray, source: np.ndarr
     return out.transpose(2, 0, 1)
 
 
-def units_for_ratio(ratio: float) -> str:
-    """The unit (``"cm"``, ``"m"``) nearest in log to a BVH/input bone length ratio."""
-    return min(UNITS_PER_M, key=lambda u: abs(np.log(ratio / UNITS_PER_M[u])))
-
-
 def scale_ratio(points_bvh: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
                  bones: np.ndarray, path: str | None) -> float:
     """Median over bones of BVH bone length / input median bone length."""
@@ -278,16 +272,6 @@ def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(short, np.nan, angle)
 
 
-def _local_rotations(bvh: Bvh, joint: int) -> np.ndarray | None:
-    """(frames, 4) xyzw local rotation of ``joint`` from its Euler channels, None without any."""
-    sk = bvh.skeleton
-    order = sk.rotation_orders[joint]
-    if not order:
-        return None
-    columns = [sk.channel_index[joint, 3 + "XYZ".index(axis)] for axis in order]
-    return c_euler_to_quat(bvh.motion[:, columns].T, order).T
-
-
 def _flips(bvh: Bvh, source: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
            parents: np.ndarray, n: int) -> np.ndarray:
     """(N,) per BVH joint: frame pairs with a local turn > FLIP_DEG the input does not make."""
@@ -295,9 +279,9 @@ def _flips(bvh: Bvh, source: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
     if n < 2:
         return counts
     for j in range(bvh.skeleton.n_joints):
-        Q = _local_rotations(bvh, j)
+        Q = joint_rotations(bvh, j)
         if Q is not None:
-            counts[j] = flips_at_joint(Q[:n], source[j], p_in, valid, parents)
+            counts[j] = flips_at_joint(Q.T[:n], source[j], p_in, valid, parents)
     return counts
 
 

@@ -33,7 +33,7 @@ from convert.motion import Motion
 from convert.names import BVH_SUFFIX, bvh_paths
 from convert.paper import solve_paper
 from convert.profiles import PROFILES, build_rig
-from convert.rig import UNITS_PER_M, Rig, camera_to_bvh
+from convert.rig import UNITS_PER_M, Rig, camera_to_bvh, check_units
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.solve import solve_exact
 from convert.timing import FillReport, dancers, resample_body
@@ -79,8 +79,7 @@ def check_options(*, method: str, profile: str, units: str, fps: float, rotation
         raise ConvertError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
     if profile not in PROFILES:
         raise ConvertError(f"unknown profile {profile!r} (choose from {', '.join(PROFILES)})")
-    if units not in UNITS:
-        raise ConvertError(f"unknown units {units!r} (choose from {', '.join(UNITS)})")
+    check_units(units)
     if not fps > 0:
         raise ConvertError(f"the frame rate must be positive, not {fps}")
     check_rotation_order(rotation_order)

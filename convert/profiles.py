@@ -83,7 +83,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from convert.errors import ConvertError
-from convert.rig import UNITS_PER_M, Rig, camera_to_bvh
+from convert.rig import UNITS_PER_M, Rig, camera_to_bvh, check_units
 from convert.rotations import check_rotation_order
 from convert.skeleton import JOINT_SETS, KINECT_V1, KINECT_V2, NITE2, JointSet
 
@@ -261,8 +261,7 @@ def build_rig(joint_set: JointSet, positions_m: np.ndarray, *, profile: str = "m
     profile with a joint set it has no table for.
     """
     table = _table(joint_set, profile)
-    if units not in UNITS_PER_M:
-        raise ConvertError(f"unknown units {units!r} (known: {', '.join(UNITS_PER_M)})")
+    check_units(units)
     order = check_rotation_order(rotation_order)
     p = np.asarray(positions_m, dtype=np.float64)
     if p.ndim != 3 or p.shape[1:] != (len(joint_set), 3):

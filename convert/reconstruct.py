@@ -31,10 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from convert.bvh import Bvh, format_bvh, forward_kinematics, parse_bvh
-from convert.check import file_fps, scale_ratio, source_points, units_for_ratio
+from convert.check import file_fps, scale_ratio, source_points
 from convert.errors import ConvertError
 from convert.profiles import build_rig, source_mapping
-from convert.rig import CAMERA_TO_BVH, UNITS_PER_M, camera_to_bvh
+from convert.rig import bvh_to_camera, camera_to_bvh, check_units, units_for_ratio
 from convert.skeleton import JointSet
 from convert.solve import solve_exact
 
@@ -42,11 +42,6 @@ from convert.solve import solve_exact
 # typical human bone (metres): centimetres and metres differ a hundredfold, so
 # any adult or child skeleton is nearer the right one.
 NOMINAL_BONE_M = 0.25
-
-
-def bvh_to_camera(p_bvh: np.ndarray, units: str) -> np.ndarray:
-    """(..., 3) BVH space in ``units`` -> camera-space metres (inverse of camera_to_bvh)."""
-    return np.asarray(p_bvh, dtype=np.float64) * (np.diag(CAMERA_TO_BVH) / UNITS_PER_M[units])
 
 
 def joint_errors_m(raw_m: np.ndarray, reconstructed_m: np.ndarray) -> np.ndarray:
@@ -113,8 +108,8 @@ class BvhReconstruction:
         Raises ConvertError when the file is not such a rig, has no frames or
         no positive frame time.
         """
-        if units is not None and units not in UNITS_PER_M:
-            raise ConvertError(f"unknown units {units!r} (choose from {', '.join(UNITS_PER_M)})")
+        if units is not None:
+            check_units(units)
         if bvh.n_frames == 0:
             raise ConvertError("the BVH file has no frames", path=bvh.path)
         try:

@@ -8,7 +8,9 @@ and :mod:`convert.bvh` writes it.
 
 BVH space: Y up, the rest pose faces +Z, right-handed.  Kinect camera space
 maps onto it by negating X and Z (the paper's convention; a rotation of 180
-degrees about Y, so handedness is kept): see :func:`camera_to_bvh`.
+degrees about Y, so handedness is kept): see :func:`camera_to_bvh` and its
+inverse :func:`bvh_to_camera`.  The units a rig is written in are
+:data:`UNITS_PER_M`'s (checked by :func:`check_units`).
 
 A *branch joint* is a zero-length joint (offset 0, same source as its parent)
 with exactly one child: where a source joint has several children, each bone
@@ -21,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from convert.errors import ConvertError
 from convert.skeleton import JointSet
 
 UNITS_PER_M = {"cm": 100.0, "m": 1.0}
@@ -29,9 +32,27 @@ UNITS_PER_M = {"cm": 100.0, "m": 1.0}
 CAMERA_TO_BVH = np.diag([-1.0, 1.0, -1.0])
 
 
+def check_units(units: str) -> str:
+    """``units`` if it is one of :data:`UNITS_PER_M`; ConvertError otherwise."""
+    if units not in UNITS_PER_M:
+        raise ConvertError(f"unknown units {units!r} (choose from {', '.join(UNITS_PER_M)})")
+    return units
+
+
 def camera_to_bvh(p_m: np.ndarray, units: str = "cm") -> np.ndarray:
     """(..., 3) camera-space metres -> BVH space in ``units`` (X and Z negated)."""
     return np.asarray(p_m, dtype=np.float64) * (np.diag(CAMERA_TO_BVH) * UNITS_PER_M[units])
+
+
+def bvh_to_camera(p_bvh: np.ndarray, units: str) -> np.ndarray:
+    """(..., 3) BVH space in ``units`` -> camera-space metres (inverse of :func:`camera_to_bvh`)."""
+    return np.asarray(p_bvh, dtype=np.float64) * (np.diag(CAMERA_TO_BVH) / UNITS_PER_M[units])
+
+
+def units_for_ratio(ratio: float, units_per_m: dict[str, float] = UNITS_PER_M) -> str:
+    """The unit whose units per metre are nearest in log to a measured ``ratio``
+    (file units per metre); ``units_per_m`` maps unit names to their scale."""
+    return min(units_per_m, key=lambda u: abs(np.log(ratio / units_per_m[u])))
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,7 +8,7 @@ import pytest
 from convert.errors import ConvertError
 from convert.profiles import (END_SITE_FRACTION, PROFILES, build_rig, guess_joint_set,
                               identify_rig, source_mapping)
-from convert.rig import camera_to_bvh
+from convert.rig import bvh_to_camera, camera_to_bvh, check_units, units_for_ratio
 from convert.skeleton import KINECT_V1, KINECT_V2, NITE2, JointSet
 from kinect.datasets import read_dataset
 
@@ -322,3 +322,23 @@ def test_real_takes(data_dir, file, joint_set, profile):
         left = rig.joint_of_source[joint_set.index("ShoulderLeft")]
         right = rig.joint_of_source[joint_set.index("ShoulderRight")]
         assert rest[head][1] > rest[0][1] and rest[left][0] > rest[right][0]
+
+
+@pytest.mark.parametrize("units", ["cm", "m"])
+def test_bvh_to_camera_inverts_camera_to_bvh(units):
+    p_m = np.random.default_rng(3).normal(size=(7, 5, 3))
+    p_bvh = camera_to_bvh(p_m, units)
+    np.testing.assert_allclose(p_bvh[..., 1], p_m[..., 1] * (100.0 if units == "cm" else 1.0))
+    np.testing.assert_allclose(np.sign(p_bvh[..., [0, 2]]), -np.sign(p_m[..., [0, 2]]))
+    np.testing.assert_allclose(bvh_to_camera(p_bvh, units), p_m, atol=1e-12)
+
+
+def test_units_are_checked_and_matched_in_one_place():
+    assert check_units("cm") == "cm"
+    with pytest.raises(ConvertError, match=r"unknown units 'ft' \(choose from cm, m\)"):
+        check_units("ft")
+    with pytest.raises(ConvertError, match="unknown units"):
+        build_rig(KINECT_V1, np.ones((1, 20, 3)), units="mm")
+    assert units_for_ratio(97.0) == "cm" and units_for_ratio(1.3) == "m"
+    assert units_for_ratio(0.9, {"in": 39.37, "m": 1.0, "cm": 100.0}) == "m"
+    assert units_for_ratio(30.0, {"in": 39.37, "m": 1.0, "cm": 100.0}) == "in"
