@@ -39,8 +39,6 @@ import io
 import os
 import re
 import warnings
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,6 +47,7 @@ import numpy as np
 from convert.errors import ConvertError, OutputExists
 from convert.fileio import atomic_write
 from convert.motion import TRACKED, Motion
+from convert.parallel import thread_imap
 from convert.rig import Rig
 from convert.rotations import c_euler_to_quat, c_quat_apply, c_quat_multiply
 from convert.skeleton import JointSet
@@ -659,24 +658,13 @@ def _bvh_chunks(rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray, fram
     # '#' keeps trailing zeros: always 10 significant digits, so 1/30 s stays exact to 1e-10.
     header += ["MOTION", f"Frames: {frames}", f"Frame Time: {frame_time_s:#.10g}"]
     yield ("\n".join(header) + "\n").encode("ascii")
-    # Blocks of whole motion lines, joined only as they are formatted.
+    # Blocks of whole motion lines, joined only as they are formatted.  numpy
+    # releases the GIL in the array operations, so blocks format in parallel;
+    # only a few run ahead of the writer, so the text of the whole file is
+    # never in memory at once.
     blocks = [(root_position[start:start + _BLOCK_ROWS], angles[start:start + _BLOCK_ROWS])
               for start in range(0, frames, _BLOCK_ROWS)]
-    workers = min(4, os.cpu_count() or 1, len(blocks))
-    if workers < 2:
-        yield from map(_format_block, blocks)
-        return
-    # numpy releases the GIL in the array operations, so blocks format in
-    # parallel; only a few run ahead of the writer, so the text of the whole
-    # file is never in memory at once.
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        pending: deque = deque()
-        for block in blocks:
-            pending.append(pool.submit(_format_block, block))
-            if len(pending) > 2 * workers:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
+    yield from thread_imap(_format_block, blocks, frames)
 
 
 def _format_block(block: tuple[np.ndarray, np.ndarray]) -> bytes:

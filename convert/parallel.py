@@ -1,19 +1,19 @@
-"""Threads for whole-take array work.
+"""Threads for whole-take array work: the one thread policy of the convert layer.
 
 numpy's ufuncs and LAPACK release the GIL on large arrays, so independent
 pieces of a conversion (the joints of a skeleton once their parent is solved,
-halves of a batched SVD, the Euler angles of each joint) run on several
-cores from plain threads, without
-copying the take to other processes.  Small inputs (the live preview's single
-frames) stay on the calling thread, where a pool would cost more than it
-saves.
+halves of a batched SVD, the Euler angles of each joint, the blocks of a BVH
+file's text) run on several cores from plain threads, without copying the
+take to other processes.  Small inputs (the live preview's single frames)
+stay on the calling thread, where a pool would cost more than it saves.
 """
 
 from __future__ import annotations
 
 import os
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from typing import Callable, Iterable, TypeVar
+from typing import Callable, Iterable, Iterator, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -35,8 +35,7 @@ def workers(frames: int) -> int:
 def thread_map(fn: Callable[[T], R], items: Iterable[T], frames: int) -> list[R]:
     """``[fn(item) for item in items]``, over :func:`workers` threads; results in order.
 
-    Submitting the largest pieces first balances the threads best.  An
-    exception in any piece is raised here.
+    An exception in any piece is raised here.
     """
     items = list(items)
     n = min(workers(frames), len(items))
@@ -44,6 +43,30 @@ def thread_map(fn: Callable[[T], R], items: Iterable[T], frames: int) -> list[R]
         return [fn(item) for item in items]
     with ThreadPoolExecutor(max_workers=n) as pool:
         return list(pool.map(fn, items))
+
+
+def thread_imap(fn: Callable[[T], R], items: Iterable[T], frames: int, *,
+                ahead: int = 2) -> Iterator[R]:
+    """``fn(item)`` for each item, in order, as the caller takes them, over :func:`workers` threads.
+
+    At most ``ahead`` pieces per thread are computed before the caller takes
+    them, so the results of a long sequence (the text of an hour-long BVH
+    file) are never all in memory at once.  An exception in a piece is raised
+    when its result is taken.
+    """
+    items = list(items)
+    n = min(workers(frames), len(items))
+    if n < 2:
+        yield from map(fn, items)
+        return
+    with ThreadPoolExecutor(max_workers=n) as pool:
+        pending: deque = deque()
+        for item in items:
+            pending.append(pool.submit(fn, item))
+            if len(pending) > ahead * n:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
 
 
 def run_tree(task: Callable[[int, R | None], R], parents, frames: int) -> None:

@@ -38,16 +38,19 @@ def test_worker_count_follows_the_machine(monkeypatch):
     assert workers(1) == 1
 
 
+def failing_at(bad: int):
+    """A piece that returns its item, except for item ``bad``, where it raises."""
+    def piece(k):
+        if k == bad:
+            raise ValueError(f"piece {bad}")
+        return k
+    return piece
+
+
 def test_an_exception_in_a_piece_is_raised(monkeypatch):
     monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
-
-    def piece(k):
-        if k == 3:
-            raise ValueError("piece 3")
-        return k
-
     with pytest.raises(ValueError, match="piece 3"):
-        thread_map(piece, range(6), MIN_FRAMES)
+        thread_map(failing_at(3), range(6), MIN_FRAMES)
 
 
 # A forest: 0 -> (1 -> (2, 3), 4), 5 -> 6
@@ -89,3 +92,36 @@ def test_run_tree_raises_a_nodes_exception_and_skips_its_children(monkeypatch):
     with pytest.raises(RuntimeError, match="node 1"):
         parallel.run_tree(task, PARENTS, MIN_FRAMES)
     assert not {2, 3} & set(ran)
+
+
+def test_thread_imap_gives_results_in_order_and_runs_only_a_few_ahead(monkeypatch):
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    started = []
+    lock = threading.Lock()
+
+    def piece(k):
+        with lock:
+            started.append(k)
+        return k * k
+
+    results = parallel.thread_imap(piece, range(40), MIN_FRAMES, ahead=2)
+    assert started == []  # nothing runs before the first result is asked for
+    assert next(results) == 0
+    # Two threads, two pieces each ahead of the caller (plus the one just taken).
+    assert len(started) <= 2 * 2 + 1
+    assert [0, *results] == [k * k for k in range(40)]
+
+
+def test_thread_imap_on_small_work_stays_on_the_calling_thread(monkeypatch):
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 4)
+    threads = set()
+    list(parallel.thread_imap(lambda k: threads.add(threading.get_ident()), range(4), MIN_FRAMES - 1))
+    assert threads == {threading.get_ident()}
+
+
+def test_thread_imap_raises_a_piece_s_exception_when_its_result_is_taken(monkeypatch):
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    results = parallel.thread_imap(failing_at(5), range(10), MIN_FRAMES)
+    assert [next(results) for _ in range(5)] == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="piece 5"):
+        next(results)
