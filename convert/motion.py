@@ -22,7 +22,7 @@ the sensor did not give is NaN.  Quaternion component order is explained in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -206,10 +206,5 @@ class Motion:
             occupied = np.ones_like(occupied, dtype=bool)
         s = self.states[occupied]
         total = max(s.shape[0], 1)
-        return {name: np.count_nonzero(s == value, axis=0) / total
-                for value, name in ((TRACKED, "tracked"), (INFERRED, "inferred"),
-                                    (NOT_TRACKED, "missing"))}
-
-    def with_meta(self, **meta) -> "Motion":
-        """A copy sharing the arrays, with ``meta`` updated."""
-        return replace(self, meta={**self.meta, **meta})
+        return {STATE_NAMES[value]: np.count_nonzero(s == value, axis=0) / total
+                for value in (TRACKED, INFERRED, NOT_TRACKED)}

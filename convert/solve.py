@@ -158,14 +158,6 @@ def _distinct(aims: list[Aim]) -> list[Aim]:
     return kept
 
 
-def rest_positions(rig: Rig) -> np.ndarray:
-    """(N, 3) joint positions in the rest pose, rig units, root at the origin."""
-    pos = np.zeros((len(rig), 3))
-    for j in range(1, len(rig)):
-        pos[j] = pos[rig.parents[j]] + rig.offsets[j]
-    return pos
-
-
 def mirrored_pair(rig: Rig, aims: list[Aim]) -> tuple[Aim, Aim] | None:
     """The first two aims whose targets are left/right counterparts (hips, shoulders)."""
     mirror = rig.joint_set.mirror
@@ -352,7 +344,7 @@ def solve_exact(rig: Rig, p_bvh: np.ndarray, *, orientations: np.ndarray | None 
     p = check_input(rig, p_bvh, orientations)
     frames, n = len(p), len(rig)
     aims = rig_aims(rig)
-    twists = _twist_sources(rig, aims, rest_positions(rig))
+    twists = _twist_sources(rig, aims, rig.rest_positions)
     sigma_frames = TWIST_DRIFT_S / frame_time_s
     # Components first (S, 3, frames): every coordinate of a joint is one contiguous array.
     pc = np.ascontiguousarray(np.moveaxis(p, 0, -1))
