@@ -8,8 +8,8 @@ and write the properties and listen to ``changed``; none touches QSettings.
 
 from __future__ import annotations
 
+import json
 import math
-from itertools import permutations
 from pathlib import Path
 from typing import Any, Callable
 
@@ -19,10 +19,11 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
                                QFileDialog, QFormLayout, QHBoxLayout, QLineEdit, QPushButton,
                                QSpinBox, QWidget)
 
+from convert.errors import ConvertError
 from convert.pipeline import METHODS, UNITS
 from convert.profiles import PROFILES
+from convert.rotations import ROTATION_ORDERS, check_rotation_order
 
-ROTATION_ORDERS = tuple("".join(p) for p in permutations("XYZ"))
 MAX_COUNTDOWN_S = 60
 MAX_AUTO_STOP_S = 3600.0
 
@@ -41,7 +42,10 @@ def _choice(options) -> Callable[[Any], str]:
 
 
 def _rotation_order(value) -> str:
-    return _choice(ROTATION_ORDERS)(str(value).upper())
+    try:
+        return check_rotation_order(str(value))
+    except ConvertError as exc:
+        raise ValueError(str(exc)) from None
 
 
 def _bool(value) -> bool:
@@ -77,6 +81,14 @@ def _path(value) -> Path:
     if not str(value).strip():
         raise ValueError("expected a folder, got an empty string")
     return Path(value).expanduser()
+
+
+def _paths(value) -> list[str]:
+    # Kept as one JSON string: an ini file turns a one-item list into a plain string.
+    items = json.loads(value) if isinstance(value, str) else value
+    if not isinstance(items, list) or not all(isinstance(p, str) and p for p in items):
+        raise ValueError(f"expected a list of paths, got {value!r}")
+    return items
 
 
 def _text(value) -> str:
@@ -127,7 +139,11 @@ class Settings(QObject):
     Tests pass ``QSettings(path, QSettings.IniFormat)``.  Every property
     validates (ValueError for a bad value), persists at once and emits
     ``changed(name)``; a stored value that does not parse reads as its default.
-    ``auto_stop_s`` 0 means auto-stop is off; ``fps_out`` is the BVH frame rate.
+    ``auto_stop_s`` 0 means auto-stop is off; ``fps_out`` is the BVH frame rate;
+    ``pending_conversions`` the takes a session left unconverted (converted at
+    the next start); ``follow_dancers`` whether the live camera follows them.
+    ``output_dir`` is the takes folder when no ``--output`` is given; the
+    session's folder is the capture controller's ``takes_dir``.
     """
 
     changed = Signal(str)
@@ -143,6 +159,8 @@ class Settings(QObject):
     auto_stop_s = _Setting(_number(float, 0.0, MAX_AUTO_STOP_S), 0.0)
     output_dir = _Setting(_path, default_output_dir, store=str)
     last_source = _Setting(_text, "demo")
+    pending_conversions = _Setting(_paths, list, store=json.dumps)
+    follow_dancers = _Setting(_bool, False)
 
     def __init__(self, qsettings: QSettings | None = None, parent=None):
         super().__init__(parent)
@@ -205,11 +223,18 @@ def folder_field(path: Path, title: str, parent: QWidget) -> tuple[QWidget, QLin
 
 
 class SettingsDialog(QDialog):
-    """Edits every setting; OK writes them all, Cancel none."""
+    """Edits every setting; OK writes them all, Cancel none.
 
-    def __init__(self, settings: Settings, parent=None):
+    ``takes_dir`` is the session's takes folder, which the dialog shows; the
+    folder chosen is :meth:`takes_dir`, for the caller to apply (the capture
+    controller creates it and keeps it in the settings).  Without
+    ``takes_dir`` the dialog shows and writes ``settings.output_dir``.
+    """
+
+    def __init__(self, settings: Settings, parent=None, *, takes_dir: Path | None = None):
         super().__init__(parent)
         self.settings = settings
+        self._session_folder = takes_dir
         self.setWindowTitle("dancecap settings")
         form = QFormLayout(self)
 
@@ -232,8 +257,9 @@ class SettingsDialog(QDialog):
         self.auto_stop_s.setSuffix(" s with nobody in view")
         self.auto_stop_s.setSpecialValueText("off")
         self.auto_stop_s.setValue(settings.auto_stop_s)
-        folder, self.output_dir = folder_field(settings.output_dir, "Folder for takes and BVH files",
-                                               self)
+        folder, self.output_dir = folder_field(takes_dir or settings.output_dir,
+                                               "Folder for takes and BVH files", self)
+        self.output_dir.setToolTip("Where takes and their BVH files go; created if missing")
         form.addRow("BVH profile", self.profile)
         form.addRow("Units", self.units)
         form.addRow("Method", self.method)
@@ -243,7 +269,7 @@ class SettingsDialog(QDialog):
         form.addRow("", self.beep)
         form.addRow("Auto-start", self.auto_start)
         form.addRow("Auto-stop after", self.auto_stop_s)
-        form.addRow("Output folder", folder)
+        form.addRow("Takes folder", folder)
         buttons = QDialogButtonBox(QDialogButtonBox.StandardButton.Ok
                                    | QDialogButtonBox.StandardButton.Cancel)
         buttons.accepted.connect(self.accept)
@@ -261,6 +287,11 @@ class SettingsDialog(QDialog):
         s.beep = self.beep.isChecked()
         s.auto_start = self.auto_start.isChecked()
         s.auto_stop_s = self.auto_stop_s.value()
-        if self.output_dir.text().strip():
-            s.output_dir = self.output_dir.text().strip()
+        if self._session_folder is None and self.takes_dir() is not None:
+            s.output_dir = str(self.takes_dir())
         super().accept()
+
+    def takes_dir(self) -> Path | None:
+        """The takes folder the dialog shows (None if the field is empty)."""
+        text = self.output_dir.text().strip()
+        return Path(text).expanduser() if text else None

@@ -16,10 +16,11 @@ from app.settings import Settings, SettingsDialog  # noqa: E402
 
 DEFAULTS = dict(profile="motionbuilder", units="cm", method="exact", rotation_order="ZXY",
                 fps_out=30.0, countdown_s=3, beep=True, auto_start=False, auto_stop_s=0.0,
-                last_source="demo")
+                last_source="demo", pending_conversions=[], follow_dancers=False)
 CHANGED = dict(profile="kinect", units="m", method="paper", rotation_order="XYZ", fps_out=60.0,
                countdown_s=5, beep=False, auto_start=True, auto_stop_s=2.5,
-               last_source="/data/take.ktake")
+               last_source="/data/take.ktake", pending_conversions=["/data/a, b.ktake"],
+               follow_dancers=True)
 
 
 def ini_settings(path: Path) -> Settings:
@@ -109,6 +110,28 @@ def test_the_dialog_edits_every_setting_on_ok_only(qtbot, tmp_path):
     assert s.profile == "motionbuilder"
     dialog.accept()
     again = ini_settings(tmp_path / "s.ini")
-    assert {name: getattr(again, name) for name in CHANGED if name != "last_source"} == {
-        name: value for name, value in CHANGED.items() if name != "last_source"}
+    in_dialog = set(CHANGED) - {"last_source", "pending_conversions", "follow_dancers"}
+    assert {name: getattr(again, name) for name in in_dialog} == {
+        name: CHANGED[name] for name in in_dialog}
     assert again.output_dir == tmp_path / "out"
+
+
+def test_a_list_of_one_path_survives_the_ini_file(qapp, tmp_path):
+    # An ini file stores a one-item list as a plain string; the setting keeps it a list.
+    s = ini_settings(tmp_path / "s.ini")
+    s.pending_conversions = ["/takes/a.ktake"]
+    assert ini_settings(tmp_path / "s.ini").pending_conversions == ["/takes/a.ktake"]
+    (tmp_path / "s.ini").write_text("[General]\npending_conversions=/takes/a.ktake\n")
+    assert ini_settings(tmp_path / "s.ini").pending_conversions == []
+
+
+def test_the_dialog_shows_the_session_folder_and_leaves_it_to_the_caller(qtbot, tmp_path):
+    s = ini_settings(tmp_path / "s.ini")
+    s.output_dir = tmp_path / "from-settings"
+    dialog = SettingsDialog(s, takes_dir=tmp_path / "from-output")
+    qtbot.addWidget(dialog)
+    assert dialog.output_dir.text() == str(tmp_path / "from-output")
+    dialog.output_dir.setText(str(tmp_path / "chosen"))
+    dialog.accept()
+    assert dialog.takes_dir() == tmp_path / "chosen"
+    assert s.output_dir == tmp_path / "from-settings"
