@@ -4,7 +4,11 @@ Two :class:`app.viewport.SkeletonView` side by side: ``"raw joints"`` (layer
 ``"raw"``) and ``"reconstructed from BVH"`` (layer ``"reconstructed"``, its
 joints coloured by their error).  With *Overlay* checked, the left view
 draws both layers and the right one is hidden.  A table lists each joint's
-error in millimetres, worst first.
+error in millimetres, worst first, each dancer named and coloured as in
+every view (:func:`app.text.body_label`, :func:`app.palette.body_hex`).
+When space is short the table gives way before the views.  With the paper
+method a warning says its BVH is a reference, not for use (its errors reach
+metres).
 
 Where the reconstructed pose comes from (:mod:`convert.reconstruct`):
 
@@ -15,43 +19,56 @@ Where the reconstructed pose comes from (:mod:`convert.reconstruct`):
 - recorded (:meth:`PreviewPane.set_recorded` then :meth:`PreviewPane.show_recorded`):
   each dancer's BVH file read back; motion frame i is shown with the BVH
   frame nearest ``times_s[i] - times_s[0]`` (BVH frame k is at the motion's
-  first timestamp + k x frame time).
+  first timestamp + k x frame time).  New files for the same motion (after
+  an export) redraw the frame shown at once.
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from app.palette import body_hex
+from app.text import body_label
 from app.viewport import ERROR_FULL_SCALE_M, SkeletonView, error_colors
 from convert.bvh import read_bvh
 from convert.errors import ConvertError, DancecapError
 from convert.motion import NOT_TRACKED, Frame, Motion
+from convert.names import dancer_number
+from convert.pipeline import METHODS
 from convert.reconstruct import BvhReconstruction, LiveSolver, joint_errors_m
 from convert.skeleton import JOINT_SETS, JointSet
 from convert.timing import dancers
 
 RAW, RECONSTRUCTED = "raw", "reconstructed"
 LIVE_PAINT_MS = 33  # the sensor's 30 fps; the solve is the expensive part
-_DANCER_SUFFIX = re.compile(r"_dancer(\d+)$")
+TABLE_MIN_ROWS = 3
+TABLE_MAX_SHARE = 1 / 3  # of the pane's height, when the table must give way to the views
+PAPER_WARNING = "paper method: reference, not for use"
+WARNING_STYLE = ("QLabel { background: #8a1c12; color: white; font-weight: bold;"
+                 " padding: 3px 6px; border-radius: 3px; }")
 
 
 class PreviewPane(QtWidgets.QWidget):
     """Raw and reconstructed skeletons with per-joint errors (module docstring).
 
     ``profile`` and ``units`` are those of the live solve (the motionbuilder
-    profile falls back to kinect for a joint set it has no table for).
+    profile falls back to kinect for a joint set it has no table for);
+    ``method`` the conversion method (:meth:`set_method`).
     ``errors_m`` (bodies, joints) holds the errors last shown, NaN where
     unknown; ``last_error`` the last message shown to the user.
     """
 
-    def __init__(self, parent=None, *, profile: str = "motionbuilder", units: str = "cm"):
+    def __init__(self, parent=None, *, profile: str = "motionbuilder", units: str = "cm",
+                 method: str = "exact"):
         super().__init__(parent)
         self.profile = profile
         self.units = units
+        self.method = "exact"
+        self._live_names: list[str] = []
+        self._recorded_index = 0
         self.joint_set: JointSet | None = None
         self.errors_m: np.ndarray | None = None
         self.last_error: str | None = None
@@ -66,6 +83,7 @@ class PreviewPane(QtWidgets.QWidget):
         self._live_timer.setInterval(LIVE_PAINT_MS)
         self._live_timer.timeout.connect(self._paint_live)
         self._build()
+        self.set_method(method)
 
     def _build(self) -> None:
         self.raw_view = SkeletonView()
@@ -77,6 +95,11 @@ class PreviewPane(QtWidgets.QWidget):
         self.overlay_box.toggled.connect(self._overlay_toggled)
         self.status = QtWidgets.QLabel()
         self.status.setWordWrap(True)
+        self.method_warning = QtWidgets.QLabel(f"⚠ {PAPER_WARNING}")
+        self.method_warning.setStyleSheet(WARNING_STYLE)
+        self.method_warning.setToolTip("The paper's method reproduces the published one; its "
+                                       "BVH files are far from the joints (errors of a metre "
+                                       "and more). Use the exact method for real work.")
         self.table = QtWidgets.QTableWidget(0, 3)
         self.table.setHorizontalHeaderLabels(["Dancer", "Joint", "Error (mm)"])
         self.table.verticalHeader().setVisible(False)
@@ -85,14 +108,16 @@ class PreviewPane(QtWidgets.QWidget):
         header = self.table.horizontalHeader()
         # Fixed widths: ResizeToContents re-measures every row on each setText,
         # which at 30 frames a second took most of the UI thread.
-        digits = self.fontMetrics().horizontalAdvance("Dancer  ")
-        for column, width in ((0, digits), (2, self.fontMetrics().horizontalAdvance("Error (mm)  "))):
+        for column in (0, 2):
             header.setSectionResizeMode(column, QtWidgets.QHeaderView.ResizeMode.Fixed)
-            header.resizeSection(column, width)
+        header.resizeSection(2, self.fontMetrics().horizontalAdvance("Error (mm)  "))
         header.setSectionResizeMode(1, QtWidgets.QHeaderView.ResizeMode.Stretch)
-        self.table.verticalHeader().setDefaultSectionSize(self.fontMetrics().height() + 6)
+        row_px = self.fontMetrics().height() + 6
+        self.table.verticalHeader().setDefaultSectionSize(row_px)
         self.table.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
         self.table.setMinimumWidth(220)
+        self.table.setMinimumHeight(header.sizeHint().height() + TABLE_MIN_ROWS * row_px + 4)
+        self._fit_dancer_column()
         self.table.setToolTip(f"Distance between the raw joint and the BVH's; colours as in the "
                               f"view (red from {1000 * ERROR_FULL_SCALE_M:.0f} mm)")
 
@@ -118,17 +143,31 @@ class PreviewPane(QtWidgets.QWidget):
         errors = QtWidgets.QWidget()
         side = QtWidgets.QVBoxLayout(errors)
         side.setContentsMargins(0, 0, 0, 0)
+        side.addWidget(self.method_warning)
         side.addWidget(self.table, 1)
         side.addWidget(self.status)
-        # The views get the room; the error table sits under them, worst joints first.
+        # The views get the room (all of a window's growth); the error table
+        # sits under them, worst joints first, and shrinks first (resizeEvent).
         split = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
         split.addWidget(views)
         split.addWidget(errors)
-        split.setStretchFactor(0, 3)
-        split.setStretchFactor(1, 1)
+        split.setStretchFactor(0, 1)
+        split.setStretchFactor(1, 0)
+        split.setCollapsible(0, False)
+        split.setCollapsible(1, False)
+        self.split = split
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
         layout.addWidget(split)
+
+    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:
+        super().resizeEvent(event)
+        # The splitter has its new height already (the layout sets it first).
+        views_px, table_px = self.split.sizes()
+        total_px = views_px + table_px
+        limit_px = max(int(total_px * TABLE_MAX_SHARE), self.split.widget(1).minimumSizeHint().height())
+        if table_px > limit_px:
+            self.split.setSizes([total_px - limit_px, limit_px])
 
     # -- public API ---------------------------------------------------------------------------
 
@@ -138,6 +177,20 @@ class PreviewPane(QtWidgets.QWidget):
 
     def set_overlay(self, overlay: bool) -> None:
         self.overlay_box.setChecked(bool(overlay))
+
+    def set_method(self, method: str) -> None:
+        """The conversion method in use (:data:`convert.pipeline.METHODS`); the paper's
+        shows :data:`PAPER_WARNING`.  The live solve is the exact one either way."""
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
+        self.method = method
+        self.method_warning.setVisible(method == "paper")
+
+    def set_body_names(self, names) -> None:
+        """The live dancers' names by body slot (``""`` for none); a recording under
+        review uses its own ``meta["body_names"]``."""
+        self._live_names = [str(n) for n in names or ()]
+        self._names_changed()
 
     def set_joint_set(self, joint_set: JointSet) -> None:
         """Start over for ``joint_set``: live solvers, recorded files and both views."""
@@ -164,6 +217,7 @@ class PreviewPane(QtWidgets.QWidget):
         if self._motion is not None:
             # Back from review: live frames replace the recorded take.
             self._motion, self._recorded = None, {}
+            self._names_changed()
         self._live_frame = frame
         if not self._live_timer.isActive():
             self._live_timer.start()
@@ -175,16 +229,18 @@ class PreviewPane(QtWidgets.QWidget):
         motion (:func:`convert.timing.dancers`), any other to the dancer at
         its position in ``bvh_paths``.  A file that cannot be read or does
         not fit is reported (``last_error``, a message box) and left out;
-        the raw joints are still shown.
+        the raw joints are still shown.  The frame shown last for the same
+        motion (else its first) is drawn at once.
         """
+        frame_index = self._recorded_index if motion is self._motion else 0
         self.set_joint_set(motion.joint_set)
         self._motion = motion
+        self._names_changed()
         slots = dancers(motion)
         problems = []
         for position, path in enumerate(bvh_paths):
             path = Path(path)
-            match = _DANCER_SUFFIX.search(path.stem)
-            number = int(match.group(1)) if match else position + 1
+            number = dancer_number(path) or position + 1
             try:
                 if not 1 <= number <= len(slots):
                     raise ConvertError(f"the take has {len(slots)} dancer(s), not a dancer {number}",
@@ -204,6 +260,7 @@ class PreviewPane(QtWidgets.QWidget):
             self.status.setText("no BVH file for this recording: export one to compare")
         else:
             self.status.setText(f"{len(self._recorded)} BVH file(s) of {len(slots)} dancer(s)")
+        self.show_recorded(min(frame_index, motion.n_frames - 1))
         if problems:
             self._show_error("; ".join(problems))
 
@@ -212,6 +269,7 @@ class PreviewPane(QtWidgets.QWidget):
         motion = self._motion
         if motion is None or not 0 <= frame_index < motion.n_frames:
             return
+        self._recorded_index = frame_index
         frame = motion.frame(frame_index)
         since_start_s = frame.time_s - float(motion.times_s[0])
         reconstructed = np.full(frame.positions_m.shape, np.nan)
@@ -273,13 +331,36 @@ class PreviewPane(QtWidgets.QWidget):
         target.set_layer(RECONSTRUCTED, parents, reconstructed_m, errors_m=errors)
         self._fill_table(errors, have)
 
+    def _body_names(self) -> list[str]:
+        if self._motion is not None:
+            return list(self._motion.meta.get("body_names") or ())
+        return self._live_names
+
+    def _names_changed(self) -> None:
+        """Names to both views, the table's Dancer column wide enough, the table redrawn."""
+        names = self._body_names()
+        for view in (self.raw_view, self.reconstructed_view):
+            if hasattr(view, "set_body_names"):  # SkeletonView gains it with the head labels
+                view.set_body_names(names)
+        self._fit_dancer_column()
+        if self._last_drawn is not None:
+            frame, reconstructed_m, have = self._last_drawn
+            self._draw(frame, reconstructed_m, have=have)
+
+    def _fit_dancer_column(self) -> None:
+        # Fixed, not ResizeToContents: that re-measures every row on each setText.
+        names = self._body_names()
+        labels = ["Dancer", "Dancer 8"] + [body_label(slot, names) for slot in range(len(names))]
+        metrics = self.fontMetrics()
+        width = max(metrics.horizontalAdvance(label) for label in labels) + metrics.averageCharWidth() * 2
+        self.table.horizontalHeader().resizeSection(0, min(width, 16 * metrics.averageCharWidth()))
+
     def _fill_table(self, errors_m: np.ndarray, have: list[int]) -> None:
         names = self.joint_set.names
-        rows = [(number, body, j) for number, body in enumerate(sorted(have), start=1)
-                for j in range(len(names))]
+        body_names = self._body_names()
+        rows = [(body, j) for body in sorted(have) for j in range(len(names))]
         # Worst first; unknown errors (joint not seen) last.
-        rows.sort(key=lambda r: -errors_m[r[1], r[2]] if np.isfinite(errors_m[r[1], r[2]])
-                  else np.inf)
+        rows.sort(key=lambda r: -errors_m[r] if np.isfinite(errors_m[r]) else np.inf)
         table = self.table
         if table.rowCount() != len(rows):
             table.setRowCount(len(rows))
@@ -293,10 +374,16 @@ class PreviewPane(QtWidgets.QWidget):
         table.setUpdatesEnabled(False)
         try:
             colors = error_colors(errors_m)
-            for row, (number, body, j) in enumerate(rows):
+            for row, (body, j) in enumerate(rows):
                 error = errors_m[body, j]
-                texts = (str(number), names[j], f"{1000 * error:.1f}" if np.isfinite(error) else "–")
-                for column, text in enumerate(texts):
+                dancer = table.item(row, 0)
+                label = body_label(body, body_names)
+                if dancer.text() != label or dancer.data(QtCore.Qt.ItemDataRole.UserRole) != body:
+                    dancer.setText(label)
+                    dancer.setData(QtCore.Qt.ItemDataRole.UserRole, body)
+                    dancer.setForeground(QtGui.QColor(body_hex(body)))
+                for column, text in ((1, names[j]),
+                                     (2, f"{1000 * error:.1f}" if np.isfinite(error) else "–")):
                     item = table.item(row, column)
                     if item.text() != text:
                         item.setText(text)

@@ -1,6 +1,9 @@
-"""The preview pane: the BVH's pose beside and over the raw joints, with per-joint errors (GL)."""
+"""The preview pane: the BVH's pose beside and over the raw joints, with per-joint errors (GL);
+who is who in the table, the paper method's warning, the redraw after an export, the layout."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -8,7 +11,10 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pyqtgraph")
 
-from app.preview import RAW, RECONSTRUCTED, PreviewPane  # noqa: E402
+from PySide6 import QtCore, QtWidgets  # noqa: E402
+
+from app.palette import body_hex  # noqa: E402
+from app.preview import PAPER_WARNING, RAW, RECONSTRUCTED, PreviewPane  # noqa: E402
 from convert.bvh import read_bvh  # noqa: E402
 from convert.pipeline import convert_to_bvh_files  # noqa: E402
 from convert.reconstruct import BvhReconstruction  # noqa: E402
@@ -57,7 +63,8 @@ def test_recorded_take_shows_both_skeletons_with_small_errors(qtbot, pane, demo,
         assert RECONSTRUCTED not in pane.raw_view.layer_names()
         rows = _table(pane)
         assert len(rows) == 2 * len(demo.joint_set)
-        assert {(d, j) for d, j, _ in rows} == {(d, j) for d in "12" for j in demo.joint_set.names}
+        assert {(d, j) for d, j, _ in rows} == {(d, j) for d in ("Dancer 1", "Dancer 2")
+                                                for j in demo.joint_set.names}
         errors_mm = [float(e) for _, _, e in rows]
         assert errors_mm == sorted(errors_mm, reverse=True)
         all_errors += errors_mm
@@ -110,3 +117,90 @@ def test_live_frames_are_solved_after_the_warm_up(qtbot, pane, demo):
     errors = pane.errors_m[np.isfinite(pane.errors_m)]
     print(f"live preview error: mean {1000 * errors.mean():.1f} mm, max {1000 * errors.max():.1f} mm")
     assert errors.mean() < 0.03
+
+
+def _dancer_cells(pane) -> list[tuple[str, str]]:
+    """(text, colour) of the Dancer column."""
+    t = pane.table
+    return [(t.item(r, 0).text(), t.item(r, 0).foreground().color().name()) for r in range(t.rowCount())]
+
+
+def test_the_table_names_and_colours_each_dancer(qtbot, pane, demo, demo_bvh):
+    named = dataclasses.replace(demo, meta={**demo.meta, "body_names": ["Ana", ""]})
+    pane.set_recorded(named, demo_bvh)
+    pane.show_recorded(120)
+    cells = set(_dancer_cells(pane))
+    assert cells == {("Ana", body_hex(0)), ("Dancer 2", body_hex(1))}
+    # The column is wide enough for the longest label.
+    metrics = pane.table.fontMetrics()
+    assert pane.table.columnWidth(0) >= metrics.horizontalAdvance("Dancer 2")
+
+
+def test_live_names_are_used_until_a_recording_brings_its_own(qtbot, pane, demo):
+    pane.set_joint_set(demo.joint_set)
+    pane.set_body_names(["", "Ben"])
+    for i in range(35):
+        pane.show_live(demo.frame(i))
+        qtbot.waitUntil(lambda: pane._live_frame is None, timeout=2000)
+    assert set(_dancer_cells(pane)) == {("Dancer 1", body_hex(0)), ("Ben", body_hex(1))}
+    # Renaming redraws the table at once.
+    pane.set_body_names(["Ana", "Ben"])
+    assert set(_dancer_cells(pane)) == {("Ana", body_hex(0)), ("Ben", body_hex(1))}
+
+
+def test_new_files_for_the_shown_take_redraw_at_once(qtbot, pane, demo, demo_bvh):
+    # As after an export: the take was shown without BVH files, then gets them.
+    pane.set_recorded(demo, [])
+    pane.show_recorded(200)
+    assert _visible(pane.raw_view, RAW) and pane.table.rowCount() == 0
+    pane.set_recorded(demo, demo_bvh)  # no show_recorded: nothing else would redraw
+    assert _visible(pane.raw_view, RAW) and _visible(pane.reconstructed_view, RECONSTRUCTED)
+    assert pane.table.rowCount() == 2 * len(demo.joint_set)
+    drawn = pane.errors_m.copy()
+    pane.show_recorded(200)
+    np.testing.assert_array_equal(drawn, pane.errors_m)  # frame 200, not the first
+    pane.show_recorded(0)
+    assert not np.array_equal(drawn, pane.errors_m, equal_nan=True)
+
+
+def test_the_paper_method_is_flagged(qtbot, pane):
+    assert not pane.method_warning.isVisibleTo(pane)
+    pane.set_method("paper")
+    assert pane.method == "paper"
+    assert pane.method_warning.isVisible() and PAPER_WARNING in pane.method_warning.text()
+    assert "background" in pane.method_warning.styleSheet()
+    pane.set_method("exact")
+    assert not pane.method_warning.isVisibleTo(pane)
+    with pytest.raises(ValueError, match="unknown method 'fast'"):
+        pane.set_method("fast")
+    flagged = PreviewPane(method="paper")
+    qtbot.addWidget(flagged)
+    assert flagged.method_warning.isVisibleTo(flagged)
+
+
+def _heights(pane) -> tuple[int, int]:
+    QtWidgets.QApplication.processEvents()
+    views, errors = pane.split.sizes()
+    return views, errors
+
+
+def test_the_table_gives_way_before_the_views(qtbot, pane):
+    pane.resize(900, 700)
+    qtbot.waitUntil(lambda: pane.height() == 700, timeout=2000)
+    views, errors = _heights(pane)
+    assert views > 2 * errors
+    # Growing gives the room to the views.
+    pane.resize(900, 900)
+    qtbot.waitUntil(lambda: pane.height() == 900, timeout=2000)
+    bigger_views, same_errors = _heights(pane)
+    assert bigger_views >= views + 190 and same_errors == errors
+    # A table dragged tall gives way first when the pane shrinks.
+    pane.split.setSizes([300, 600])
+    pane.resize(900, 330)
+    qtbot.waitUntil(lambda: pane.height() == 330, timeout=2000)
+    views, errors = _heights(pane)
+    assert views >= 2 * errors - 2
+    assert views >= pane.raw_view.minimumHeight()
+    # Down to its minimum the table keeps three rows.
+    row_px = pane.table.verticalHeader().defaultSectionSize()
+    assert pane.table.height() >= pane.table.horizontalHeader().height() + 3 * row_px
