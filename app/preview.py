@@ -51,6 +51,29 @@ WARNING_STYLE = ("QLabel { background: #8a1c12; color: white; font-weight: bold;
                  " padding: 3px 6px; border-radius: 3px; }")
 
 
+class _ViewsFirstSplitter(QtWidgets.QSplitter):
+    """Views over the error table: a window's growth goes to the views, and when the
+    height is short the table gives way first, down to :data:`TABLE_MAX_SHARE`
+    (or its minimum), however tall the user had dragged it."""
+
+    def __init__(self, views: QtWidgets.QWidget, table: QtWidgets.QWidget):
+        super().__init__(QtCore.Qt.Orientation.Vertical)
+        self.addWidget(views)
+        self.addWidget(table)
+        self.setStretchFactor(0, 1)
+        self.setStretchFactor(1, 0)
+        self.setCollapsible(0, False)
+        self.setCollapsible(1, False)
+
+    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:
+        super().resizeEvent(event)
+        views_px, table_px = self.sizes()
+        total_px = views_px + table_px
+        limit_px = max(int(total_px * TABLE_MAX_SHARE), self.widget(1).minimumSizeHint().height())
+        if table_px > limit_px:
+            self.setSizes([total_px - limit_px, limit_px])
+
+
 class PreviewPane(QtWidgets.QWidget):
     """Raw and reconstructed skeletons with per-joint errors (module docstring).
 
@@ -146,28 +169,11 @@ class PreviewPane(QtWidgets.QWidget):
         side.addWidget(self.method_warning)
         side.addWidget(self.table, 1)
         side.addWidget(self.status)
-        # The views get the room (all of a window's growth); the error table
-        # sits under them, worst joints first, and shrinks first (resizeEvent).
-        split = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
-        split.addWidget(views)
-        split.addWidget(errors)
-        split.setStretchFactor(0, 1)
-        split.setStretchFactor(1, 0)
-        split.setCollapsible(0, False)
-        split.setCollapsible(1, False)
-        self.split = split
+        # The views get the room; the error table sits under them, worst joints first.
+        self.split = _ViewsFirstSplitter(views, errors)
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(0, 0, 0, 0)
-        layout.addWidget(split)
-
-    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:
-        super().resizeEvent(event)
-        # The splitter has its new height already (the layout sets it first).
-        views_px, table_px = self.split.sizes()
-        total_px = views_px + table_px
-        limit_px = max(int(total_px * TABLE_MAX_SHARE), self.split.widget(1).minimumSizeHint().height())
-        if table_px > limit_px:
-            self.split.setSizes([total_px - limit_px, limit_px])
+        layout.addWidget(self.split)
 
     # -- public API ---------------------------------------------------------------------------
 

@@ -185,6 +185,8 @@ def _heights(pane) -> tuple[int, int]:
 
 
 def test_the_table_gives_way_before_the_views(qtbot, pane):
+    views, errors = _heights(pane)  # as first shown
+    assert views >= 2 * errors - 2
     pane.resize(900, 700)
     qtbot.waitUntil(lambda: pane.height() == 700, timeout=2000)
     views, errors = _heights(pane)
