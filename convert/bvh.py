@@ -25,7 +25,11 @@ underscores, as Blender's importer does, so that names stay single tokens.
 A joint may have at most one End Site (the array has one slot per joint).
 
 Anything else raises :class:`~convert.errors.ConvertError` with the file and
-line: ``walk.bvh:12: OFFSET needs 3 numbers, got 2``.
+line: ``walk.bvh:12: OFFSET needs 3 numbers, got 2``.  A file cut off in its
+motion block (fewer frame lines than ``Frames:``, the last one perhaps cut
+mid-row) is refused too, unless it is read with ``strict=False``: then its
+complete frames are kept and ``report`` is told, in one line naming the file
+and line, how many (a file cut inside its HIERARCHY is refused either way).
 
 Writing (:func:`format_bvh`, :func:`write_bvh`) takes a
 :class:`~convert.rig.Rig` and per-frame root positions and Euler angles, and
@@ -41,16 +45,20 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from convert.errors import ConvertError, OutputExists
+from convert.errors import ConvertError, OutputExists, located
 from convert.fileio import atomic_write
 from convert.motion import TRACKED, Motion
 from convert.parallel import thread_imap
 from convert.rig import Rig
 from convert.rotations import c_euler_to_quat, c_quat_apply, c_quat_multiply
 from convert.skeleton import JointSet
+
+# Where non-fatal findings go: a callable taking one line that names the file.
+Report = Callable[[str], None]
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CHANNEL_SLOT = {name.lower(): slot for slot, name in enumerate(CHANNEL_NAMES)}
@@ -118,19 +126,28 @@ class Bvh:
         return self.motion.shape[0]
 
 
-def read_bvh(path: str | os.PathLike) -> Bvh:
-    """Read and parse the BVH file at ``path``."""
+def read_bvh(path: str | os.PathLike, *, strict: bool = True, report: Report | None = None) -> Bvh:
+    """Read and parse the BVH file at ``path``.
+
+    ``strict=False`` keeps the complete frames of a file cut off in its
+    motion block and passes one line saying so to ``report`` (module
+    docstring); by default such a file is refused.
+    """
     try:
         data = Path(path).read_bytes()
     except OSError as exc:
         raise ConvertError(f"cannot read: {exc.strerror or exc}", path=path) from None
-    return _parse(data, os.fspath(path))
+    return _parse(data, os.fspath(path), strict, report)
 
 
-def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None) -> Bvh:
-    """Parse BVH ``text``; ``path`` only names the source in errors and in the result."""
+def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None, *, strict: bool = True,
+              report: Report | None = None) -> Bvh:
+    """Parse BVH ``text``; ``path`` only names the source in errors and in the result.
+
+    ``strict`` and ``report`` as in :func:`read_bvh`.
+    """
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-    return _parse(data, None if path is None else os.fspath(path))
+    return _parse(data, None if path is None else os.fspath(path), strict, report)
 
 
 def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
@@ -309,7 +326,7 @@ class _Joint:
         self.has_children = False
 
 
-def _parse(data: bytes, path: str | None) -> Bvh:
+def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | None = None) -> Bvh:
     tokens = _Tokens(data, path)
     if re.fullmatch(rb"\s*", data):
         raise ConvertError("empty file", path=path, line=1)
@@ -397,7 +414,7 @@ def _parse(data: bytes, path: str | None) -> Bvh:
     frames = _frames_line(tokens)
     frame_time_s = _frame_time_line(tokens)
     motion_line = tokens.line + 1
-    motion = _motion(data[tokens.offset:], frames, n_channels, motion_line, path)
+    motion = _motion(data[tokens.offset:], frames, n_channels, motion_line, path, strict, report)
 
     end_array = np.full((len(names), 3), np.nan)
     for j, offset in end_sites.items():
@@ -471,28 +488,81 @@ def _frame_time_line(tokens: _Tokens) -> float:
     return seconds
 
 
-def _motion(block: bytes, frames: int, channels: int, first_line: int, path: str | None) -> np.ndarray:
+def _motion(block: bytes, frames: int, channels: int, first_line: int, path: str | None,
+            strict: bool = True, report: Report | None = None) -> np.ndarray:
     """The motion block as (frames, channels) float64, validated.
 
     The whole block is converted in one call; only if that fails, or the
-    shape or values are wrong, is it read again line by line to find the
-    first bad line.
+    shape or values are wrong, is it looked at again: a cut-off block is
+    kept up to its last complete frame when not ``strict``; otherwise the
+    block is read line by line to find the first bad line.
     """
     if b"\r" in block:
         block = block.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if channels == 0 and not block.strip():
         return np.zeros((frames, 0))
-    if frames and channels:
-        try:
-            with warnings.catch_warnings():
-                # An empty block only warns; the shape check below rejects it.
-                warnings.simplefilter("ignore", UserWarning)
-                values = np.loadtxt(io.BytesIO(block), dtype=np.float64, comments=None, ndmin=2)
-        except ValueError:
-            values = None
-        if values is not None and values.shape == (frames, channels) and np.isfinite(values).all():
-            return values
+    values = _rows(block, frames, channels)
+    if values is not None and values.shape == (frames, channels):
+        return values
+    if not strict and frames and channels:
+        kept = _complete_frames(block, frames, channels, first_line, path, report)
+        if kept is not None:
+            return kept
     return _motion_by_line(block, frames, channels, first_line, path)
+
+
+def _rows(block: bytes, frames: int, channels: int) -> np.ndarray | None:
+    """The block's rows in one call: (rows, channels) float64, or None if that fails
+    or gives anything but finite rows of ``channels`` values."""
+    if not (frames and channels):
+        return None
+    try:
+        with warnings.catch_warnings():
+            # An empty block only warns; the caller's shape check rejects it.
+            warnings.simplefilter("ignore", UserWarning)
+            values = np.loadtxt(io.BytesIO(block), dtype=np.float64, comments=None, ndmin=2)
+    except ValueError:
+        return None
+    if values.shape[1:] != (channels,) or not np.isfinite(values).all():
+        return None
+    return values
+
+
+# What is left of a number cut anywhere: a sign, digits, a point, an exponent mark.
+_NUMBER_START = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d*)?(?:[eE][+-]?\d*)?\Z")
+
+
+def _complete_frames(block: bytes, frames: int, channels: int, first_line: int,
+                     path: str | None, report: Report | None) -> np.ndarray | None:
+    """The complete frames of a motion block cut off before its end, reported; None
+    when the block is not simply cut off (a bad line, too many lines), so that the
+    line-by-line reader names the fault.
+
+    A frame is complete when its line ends with a line end: in a file that
+    stops early, the last line without one may have lost values or digits.
+    """
+    last_end = block.rfind(b"\n")
+    tail = block[last_end + 1:]
+    complete = block[:last_end + 1]
+    if tail.strip():
+        words = [_decode(w) for w in tail.split()]
+        cut_row = len(words) <= channels and all(_NUMBER.match(w) for w in words[:-1]) and (
+            _NUMBER_START.match(words[-1]))
+        if not cut_row:
+            return None
+        end_line = first_line + block.count(b"\n")
+    else:
+        end_line = first_line + complete.rstrip().count(b"\n")
+    values = _rows(complete, frames, channels) if complete.strip() else np.zeros((0, channels))
+    if values is None or values.shape[0] >= frames:
+        return None
+    if values.shape[0] == 0:
+        raise ConvertError(f"the file ends before its first complete frame (of {frames})",
+                           path=path, line=end_line)
+    if report is not None:
+        report(located(f"the file ends after {values.shape[0]} of {frames} frames: loaded the "
+                       "complete ones", path=path, line=end_line))
+    return values
 
 
 def _motion_by_line(block: bytes, frames: int, channels: int, first_line: int,

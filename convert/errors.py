@@ -3,6 +3,8 @@
 Every layer has one exception type derived from :class:`DancecapError`
 (``ConvertError`` here, ``KinectError`` in ``kinect``).  The CLI prints
 ``str(error)`` as one line and exits 2; the app shows it in a dialog.
+Non-fatal findings (warnings passed to a ``report`` callable) use the same
+one-line form, :func:`located`.
 """
 
 from __future__ import annotations
@@ -26,11 +28,17 @@ class DancecapError(Exception):
         super().__init__(self._format())
 
     def _format(self) -> str:
-        head = self.path or ""
-        if self.line is not None:
-            head = f"{head}:{self.line}" if head else f"line {self.line}"
-        parts = [p for p in (head, self.where, self.message) if p]
-        return ": ".join(parts)
+        return located(self.message, path=self.path, line=self.line, where=self.where)
+
+
+def located(message: str, *, path: str | os.PathLike | None = None, line: int | None = None,
+            where: str | None = None) -> str:
+    """One line naming the file and the place, as errors and warnings print:
+    ``walk.bvh:345: the file ends after 120 of 200 frames``."""
+    head = "" if path is None else os.fspath(path)
+    if line is not None:
+        head = f"{head}:{line}" if head else f"line {line}"
+    return ": ".join(p for p in (head, where, message) if p)
 
 
 class ConvertError(DancecapError):

@@ -324,28 +324,77 @@ def _cut_points(data: bytes, rng) -> list[int]:
                       + rng.integers(0, len(data), 300).tolist()))
 
 
-@pytest.mark.parametrize("folder, name", [("cmu-bvh-subject131", "131_01.bvh"),
-                                          ("cmu-bvh-salsa-scaled", "61_10_scaled.bvh")])
-def test_truncated_real_files_always_fail_with_a_line(data_dir, folder, name):
-    lines = (data_dir / folder / name).read_bytes().splitlines(keepends=True)
-    # Keep 40 frames, so that the many cuts run fast; every header line stays.
+def _forty_frames(path) -> tuple[bytes, int]:
+    """The file with its first 40 frames (so that many cuts run fast), every header
+    line kept; and where its first frame line starts."""
+    lines = path.read_bytes().splitlines(keepends=True)
     motion_at = next(i for i, line in enumerate(lines) if line.strip() == b"MOTION")
     frames_line = lines[motion_at + 1]
     newline = frames_line[len(frames_line.rstrip()):]
-    data = b"".join(lines[:motion_at + 1] + [b"Frames: 40" + newline] + lines[motion_at + 2:motion_at + 43])
+    head = lines[:motion_at + 1] + [b"Frames: 40" + newline, lines[motion_at + 2]]
+    data = b"".join(head + lines[motion_at + 3:motion_at + 43])
     assert parse_bvh(data).n_frames == 40
+    return data, len(b"".join(head))
+
+
+def _cut_in_last_number(data: bytes, cut: int) -> bool:
+    """A cut inside the very last number leaves a shorter number: nothing to detect."""
     last_token_at = len(data.rstrip()) - len(data.rstrip().split()[-1])
+    kept_of_last = data[last_token_at:cut].strip().decode()
+    return cut > last_token_at and re.fullmatch(r"-?\d*\.?\d+|-?\d+\.", kept_of_last) is not None
+
+
+@pytest.mark.parametrize("folder, name", [("cmu-bvh-subject131", "131_01.bvh"),
+                                          ("cmu-bvh-salsa-scaled", "61_10_scaled.bvh")])
+def test_truncated_real_files_always_fail_with_a_line(data_dir, folder, name):
+    data, _ = _forty_frames(data_dir / folder / name)
     for cut in _cut_points(data, np.random.default_rng(1)):
         head = data[:cut]
-        kept_of_last = data[last_token_at:cut].strip().decode()
-        if cut > last_token_at and re.fullmatch(r"-?\d*\.?\d+|-?\d+\.", kept_of_last):
-            # A cut inside the very last number leaves a shorter number: nothing to detect.
+        if _cut_in_last_number(data, cut):
             assert parse_bvh(head).n_frames == 40
             continue
         with pytest.raises(ConvertError) as info:
             parse_bvh(head, path=name)
         assert info.value.line is not None, cut
         assert 1 <= info.value.line <= len(re.split(rb"\r\n|\r|\n", head)), cut
+
+
+_LINE_END = rb"\r\n|\r|\n"
+
+
+@pytest.mark.parametrize("newline", [None, b"\r\n", b"\r"])
+@pytest.mark.parametrize("folder, name", [("cmu-bvh-subject131", "131_01.bvh"),
+                                          ("cmu-bvh-salsa-scaled", "61_10_scaled.bvh")])
+def test_truncated_real_files_keep_their_complete_frames_when_not_strict(data_dir, folder, name,
+                                                                         newline):
+    data, frames_at = _forty_frames(data_dir / folder / name)
+    if newline is not None:
+        frames_at = len(re.sub(_LINE_END, newline, data[:frames_at]))
+        data = re.sub(_LINE_END, newline, data)
+    whole = parse_bvh(data)
+    header_lines = len(re.findall(_LINE_END, data[:frames_at]))
+    for cut in _cut_points(data, np.random.default_rng(1)):
+        head = data[:cut]
+        reported: list[str] = []
+        if cut < frames_at or not re.search(_LINE_END, head[frames_at:]):
+            # Cut in the header, or before the first frame line has ended.
+            with pytest.raises(ConvertError) as info:
+                parse_bvh(head, path=name, strict=False, report=reported.append)
+            assert info.value.line is not None and reported == [], cut
+            continue
+        bvh = parse_bvh(head, path=name, strict=False, report=reported.append)
+        # The frames whose line has ended are complete: they are kept, exactly.
+        complete = len(re.findall(_LINE_END, head[frames_at:]))
+        if _cut_in_last_number(data, cut) or complete == 40:
+            assert bvh.n_frames == 40 and reported == [], cut
+            continue
+        assert bvh.n_frames == complete, cut
+        np.testing.assert_array_equal(bvh.motion, whole.motion[:complete])
+        # The report names the file's last line: the cut one, if anything is left of it.
+        cut_line = re.split(_LINE_END, head[frames_at:])[-1].strip() != b""
+        last_line = header_lines + complete + cut_line
+        assert reported == [f"{name}:{last_line}: the file ends after {complete} of 40 frames: "
+                            "loaded the complete ones"], cut
 
 
 def test_corrupted_bytes_never_leak_other_errors(data_dir):
