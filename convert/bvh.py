@@ -31,6 +31,11 @@ mid-row) is refused too, unless it is read with ``strict=False``: then its
 complete frames are kept and ``report`` is told, in one line naming the file
 and line, how many (a file cut inside its HIERARCHY is refused either way).
 
+Units: a BVH file does not say its length unit.  :func:`guess_bvh_units`
+infers it from the skeleton's span (one of :data:`BVH_UNITS`), so that a file
+in centimetres or CMU's units is not read as a giant; :func:`bvh_to_motion`
+takes the scale.
+
 Writing (:func:`format_bvh`, :func:`write_bvh`) takes a
 :class:`~convert.rig.Rig` and per-frame root positions and Euler angles, and
 formats the motion block with array operations (an hour at 30 fps in a
@@ -53,7 +58,7 @@ from convert.errors import ConvertError, OutputExists, located
 from convert.fileio import atomic_write
 from convert.motion import TRACKED, Motion
 from convert.parallel import thread_imap
-from convert.rig import Rig
+from convert.rig import Rig, units_for_ratio
 from convert.rotations import c_euler_to_quat, c_quat_apply, c_quat_multiply
 from convert.skeleton import JointSet
 
@@ -216,8 +221,8 @@ def joint_rotations(bvh: Bvh, joint: int) -> np.ndarray | None:
 def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:
     """One-body :class:`Motion` of the BVH's joints (not its End Sites).
 
-    Positions are forward kinematics in metres = file units x ``scale``, in
-    the file's own axes (a Y-up BVH stays Y-up; there is no sensor to face).
+    Positions are forward kinematics in metres = file units x ``scale`` (the
+    file's metres per unit, see :func:`guess_bvh_units`), in the file's own axes (a Y-up BVH stays Y-up; there is no sensor to face).
     Frame i is at ``i * frame_time_s``; every joint is TRACKED.
     """
     if not bvh.frame_time_s > 0:
@@ -232,6 +237,93 @@ def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:
         states=np.full(positions_m.shape[:3], TRACKED, dtype=np.int8),
         fps_nominal=1.0 / bvh.frame_time_s,
         meta={"format": "bvh", "source": bvh.path, "sensor": "bvh"})
+
+
+# Metres per unit of the length units a BVH file may use.  "cmu" is the CMU
+# motion capture database's (mocap.cs.cmu.edu FAQ: (1.0 / 0.45) * 2.54 / 100
+# metres per ASF unit), which its BVH conversions keep.
+BVH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "cmu": 1.0 / 0.45 * 2.54 / 100.0}
+BVH_UNIT_NAMES = {"m": "metres", "cm": "centimetres", "mm": "millimetres", "in": "inches",
+                  "cmu": "CMU motion capture units"}
+# A dancer's span: the longest chain of bones from one end of the skeleton to
+# another (hand to foot), which no pose changes.  Measured 1.84-2.53 m on the
+# BVH files in the shared data (CMU's in its units) and on dancecap's own
+# output; the units differ by a factor of 2.2 or more, so any adult is nearest
+# the right one.
+NOMINAL_SPAN_M = 2.2
+
+
+@dataclass(frozen=True)
+class BvhUnits:
+    """The length unit of a BVH file and what it was judged from.
+
+    ``name`` is a key of :data:`BVH_UNITS`, ``metres_per_unit`` its scale;
+    ``span`` is the skeleton's span in file units (the longest chain of bones
+    between two of its ends, End Sites included, see :func:`skeleton_span`),
+    0 when the skeleton has no size to judge by.
+    """
+
+    name: str
+    metres_per_unit: float
+    span: float
+
+    @property
+    def span_m(self) -> float:
+        return self.span * self.metres_per_unit
+
+    def finding(self) -> str:
+        """What the guess rests on, for the user: ``units look like centimetres
+        (skeleton 248 cm end to end along its bones)``."""
+        title = BVH_UNIT_NAMES.get(self.name, self.name)
+        if not self.span > 0:
+            return f"units unknown (the skeleton has no size), taken as {title}"
+        size = f"{self.span:.0f}" if self.span >= 100 else f"{self.span:.3g}"
+        size += " units" if self.name == "cmu" else f" {self.name}"
+        if self.name not in ("m", "cm", "mm"):
+            size += f" = {self.span_m:.2f} m"
+        return f"units look like {title} (skeleton {size} end to end along its bones)"
+
+
+def guess_bvh_units(bvh: Bvh, choices: dict[str, float] = BVH_UNITS) -> BvhUnits:
+    """The unit of ``choices`` (name -> metres per unit) that makes the skeleton's
+    span nearest :data:`NOMINAL_SPAN_M` (in log); the first unit of one metre when
+    the skeleton has no size."""
+    span = skeleton_span(bvh)
+    if not span > 0:
+        name = next((n for n, scale in choices.items() if scale == 1.0), next(iter(choices)))
+        return BvhUnits(name, choices[name], 0.0)
+    name = units_for_ratio(span / NOMINAL_SPAN_M, {n: 1.0 / m for n, m in choices.items()})
+    return BvhUnits(name, choices[name], span)
+
+
+def skeleton_span(bvh: Bvh) -> float:
+    """The longest chain of bones between two ends of the skeleton, in file units.
+
+    A bone is a joint's OFFSET, or for a joint with position channels (which
+    replace its OFFSET) the median length of its channel translation; End
+    Sites are bones too, roots' OFFSETs are not.  Every pose of the skeleton
+    has the same span.
+    """
+    sk = bvh.skeleton
+    bone = np.linalg.norm(sk.offsets, axis=1)
+    for j in np.flatnonzero(np.any(sk.channel_index[:, :3] >= 0, axis=1)):
+        columns = sk.channel_index[j, :3][sk.channel_index[j, :3] >= 0]
+        if bvh.n_frames:
+            bone[j] = np.median(np.linalg.norm(bvh.motion[:, columns], axis=1))
+    bone[sk.parents < 0] = 0.0
+    end = np.where(np.isfinite(sk.end_sites[:, 0]),
+                   np.linalg.norm(np.nan_to_num(sk.end_sites), axis=1), 0.0)
+    # Children follow their parents, so one backward pass sees every subtree
+    # whole: below[j] is the longest chain down from j, and the span the
+    # longest two chains below any one joint, joined there.
+    below = end.copy()
+    span = 0.0
+    for j in range(sk.n_joints - 1, -1, -1):
+        chains = sorted([end[j], *(bone[c] + below[c] for c in np.flatnonzero(sk.parents == j))],
+                        reverse=True)
+        below[j] = chains[0]
+        span = max(span, chains[0] + (chains[1] if len(chains) > 1 else 0.0))
+    return float(span)
 
 
 class _Tokens:

@@ -30,18 +30,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from convert.bvh import Bvh, format_bvh, forward_kinematics, parse_bvh
+from convert.bvh import Bvh, format_bvh, forward_kinematics, guess_bvh_units, parse_bvh
 from convert.check import file_fps, scale_ratio, source_points
 from convert.errors import ConvertError
 from convert.profiles import build_rig, source_mapping
-from convert.rig import bvh_to_camera, camera_to_bvh, check_units, units_for_ratio
+from convert.rig import UNITS_PER_M, bvh_to_camera, camera_to_bvh, check_units, units_for_ratio
 from convert.skeleton import JointSet
 from convert.solve import solve_exact
 
-# Without a recording to compare with, a file's units are judged against a
-# typical human bone (metres): centimetres and metres differ a hundredfold, so
-# any adult or child skeleton is nearer the right one.
-NOMINAL_BONE_M = 0.25
+# The rig units as guess_bvh_units takes its choices: metres per unit.
+_RIG_UNITS = {units: 1.0 / per_m for units, per_m in UNITS_PER_M.items()}
 
 
 def joint_errors_m(raw_m: np.ndarray, reconstructed_m: np.ndarray) -> np.ndarray:
@@ -53,27 +51,27 @@ def joint_errors_m(raw_m: np.ndarray, reconstructed_m: np.ndarray) -> np.ndarray
     return np.linalg.norm(raw - np.asarray(reconstructed_m, dtype=np.float64), axis=-1)
 
 
-def _units_of(points_bvh: np.ndarray, joint_set: JointSet, reference_m: np.ndarray | None,
-              path: str | None) -> str:
-    """``"cm"`` or ``"m"``: the unit nearest (in log) to the file's bone length ratio.
+def _units_of(bvh: Bvh, points_bvh: np.ndarray, joint_set: JointSet,
+              reference_m: np.ndarray | None) -> str:
+    """``"cm"`` or ``"m"``: the unit nearest (in log) to the file's measured scale.
 
-    The ratio is measured as :func:`convert.check.check_bvh` does, against
-    ``reference_m`` (frames, S, 3) camera-space metres, NaN where missing;
-    without a reference, against :data:`NOMINAL_BONE_M`.
+    Against ``reference_m`` (frames, S, 3) camera-space metres, NaN where
+    missing, the scale is the bone length ratio :func:`convert.check.check_bvh`
+    measures; without a reference, the skeleton's span
+    (:func:`convert.bvh.guess_bvh_units`).
     """
+    if reference_m is None:
+        guess = guess_bvh_units(bvh, _RIG_UNITS)
+        if not guess.span > 0:
+            raise ConvertError("the BVH skeleton has no length", path=bvh.path)
+        return guess.name
     bones = joint_set.bones
     mapped = np.isfinite(points_bvh[0, :, 0])
     bones = bones[mapped[bones[:, 0]] & mapped[bones[:, 1]]]
     if not len(bones):
-        raise ConvertError("no bone of the BVH file joins two joints of the input", path=path)
-    if reference_m is None:
-        lengths = np.linalg.norm(points_bvh[:, bones[:, 1]] - points_bvh[:, bones[:, 0]], axis=-1)
-        ratio = float(np.median(lengths)) / NOMINAL_BONE_M
-    else:
-        reference = np.asarray(reference_m, dtype=np.float64)
-        ratio = scale_ratio(points_bvh, reference, np.isfinite(reference).all(axis=-1), bones, path)
-    if not ratio > 0:
-        raise ConvertError("the BVH skeleton has no length", path=path)
+        raise ConvertError("no bone of the BVH file joins two joints of the input", path=bvh.path)
+    reference = np.asarray(reference_m, dtype=np.float64)
+    ratio = scale_ratio(points_bvh, reference, np.isfinite(reference).all(axis=-1), bones, bvh.path)
     return units_for_ratio(ratio)
 
 
@@ -102,9 +100,10 @@ class BvhReconstruction:
                  reference_m: np.ndarray | None = None) -> "BvhReconstruction":
         """Reconstruct ``bvh``, a dancecap rig of ``joint_set`` (either profile).
 
-        ``units`` ``"cm"``, ``"m"`` or None to detect them from the bone
-        lengths, against ``reference_m`` (frames, S, 3) camera-space metres
-        (the recording the file was made from, NaN where missing) when given.
+        ``units`` ``"cm"``, ``"m"`` or None to detect them: from the bone
+        lengths against ``reference_m`` (frames, S, 3) camera-space metres
+        (the recording the file was made from, NaN where missing) when given,
+        else from the skeleton's span.
         Raises ConvertError when the file is not such a rig, has no frames or
         no positive frame time.
         """
@@ -121,7 +120,7 @@ class BvhReconstruction:
         positions, end_sites = forward_kinematics(bvh)
         points = source_points(positions, end_sites, source, end_source, len(joint_set))
         if units is None:
-            units = _units_of(points, joint_set, reference_m, bvh.path)
+            units = _units_of(bvh, points, joint_set, reference_m)
         times_s = np.arange(bvh.n_frames, dtype=np.float64) / fps
         return cls(joint_set=joint_set, times_s=times_s, positions_m=bvh_to_camera(points, units),
                    fps=fps, units=units, path=bvh.path)
