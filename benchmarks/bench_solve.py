@@ -1,6 +1,6 @@
 """Speed and memory of the solvers on a synthetic one-hour Kinect v1 take.
 
-Run: ``.venv/bin/python benchmarks/bench_solve.py [--frames 108000]``
+Run: ``.venv/bin/python benchmarks/bench_solve.py [--frames 108000] [--live-frames 300]``
 
 The take: the motionbuilder rig of Kinect v1 with realistic bone lengths
 (1.75 m dancer), every joint turning by a smooth random walk (up to about 40
@@ -9,6 +9,12 @@ come from forward kinematics.  Prints frames per second of ``solve_exact`` and
 ``solve_paper``, of the Euler conversion and of ``format_bvh``, the total for
 solve + Euler + write, and the peak memory that this adds (tracemalloc; numpy
 reports its buffers to it), next to the process's peak resident set.
+
+Then the live preview's per-frame solve (:class:`convert.reconstruct.LiveSolver`)
+on the first frames of the same take: the median time of one ``update`` and
+the share of the UI thread it takes for two dancers at 30 fps (target: 3 ms a
+call).  The test suite only checks that it stays on the calling thread: a
+time bound there would race a loaded machine.
 """
 
 from __future__ import annotations
@@ -28,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from convert.bvh import format_bvh  # noqa: E402
 from convert.paper import solve_paper  # noqa: E402
 from convert.profiles import build_rig  # noqa: E402
-from convert.rig import camera_to_bvh  # noqa: E402
+from convert.reconstruct import LiveSolver  # noqa: E402
+from convert.rig import bvh_to_camera, camera_to_bvh  # noqa: E402
 from convert.skeleton import KINECT_V1  # noqa: E402
 from convert.solve import solve_exact  # noqa: E402
 
@@ -74,6 +81,8 @@ def synthetic_take(frames: int, seed: int = 0) -> tuple[object, np.ndarray]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=108_000)
+    parser.add_argument("--live-frames", type=int, default=300,
+                        help="frames the live solver times after its warm-up")
     args = parser.parse_args()
     rig, p_bvh = synthetic_take(args.frames)
     frames = args.frames
@@ -103,6 +112,22 @@ def main() -> None:
     print(f"solve_paper   {t1 - t0:6.3f} s  {frames / (t1 - t0):12,.0f} frames/s")
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"process peak resident set (incl. making the take): {rss_mb:.0f} MB")
+    bench_live(bvh_to_camera(p_bvh[:args.live_frames + 30], rig.units))
+
+
+def bench_live(p_m: np.ndarray) -> None:
+    """Median time of LiveSolver.update on camera-space frames (frames, S, 3), after its warm-up."""
+    solver = LiveSolver(KINECT_V1)
+    valid = np.ones(p_m.shape[1], bool)
+    timings = []
+    for frame in p_m:
+        t0 = time.perf_counter()
+        pose = solver.update(frame, valid)
+        if pose is not None:
+            timings.append(time.perf_counter() - t0)
+    ms = 1000 * float(np.median(timings))
+    print(f"LiveSolver.update  {ms:6.2f} ms per frame (median of {len(timings)}; target 3 ms), "
+          f"{2 * 30 * ms / 10:.0f} % of the UI thread for 2 dancers at 30 fps")
 
 
 if __name__ == "__main__":

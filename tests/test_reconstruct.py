@@ -7,8 +7,6 @@ raw joints.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -152,20 +150,16 @@ def test_live_solver_holds_joints_that_drop_out(motion):
     assert np.isfinite(out).all()
 
 
-def test_live_solver_speed(motion):
+def test_live_solver_works_each_frame_on_the_calling_thread(motion, monkeypatch):
+    # A single frame is too little work for a pool: starting threads per frame would
+    # cost more than the solve (its speed is measured by benchmarks/bench_solve.py).
+    from convert import parallel
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError("a thread pool was started for one frame")
+
     valid = _valid(motion)
-    solver = LiveSolver(motion.joint_set)
-    for i in range(motion.n_frames):
-        if solver.update(motion.positions_m[i, 0], valid[i]) is not None:
-            start = i + 1
-            break
-    timings = []
-    for i in range(start, min(start + 300, motion.n_frames)):
-        t0 = time.perf_counter()
-        solver.update(motion.positions_m[i, 0], valid[i])
-        timings.append(time.perf_counter() - t0)
-    ms = 1000 * np.median(timings)
-    print(f"LiveSolver.update: {ms:.2f} ms per call (median of {len(timings)}), "
-          f"{2 * 30 * ms / 10:.0f}% of the UI thread for 2 dancers at 30 fps")
-    # A loose bound, so the suite does not flake on a busy machine; the target is 3 ms.
-    assert ms < 50
+    solver = LiveSolver(motion.joint_set, warmup_frames=5)
+    monkeypatch.setattr(parallel, "ThreadPoolExecutor", no_pool)
+    poses = [solver.update(motion.positions_m[i, 0], valid[i]) for i in range(motion.n_frames)[:300]]
+    assert solver.ready and sum(pose is not None for pose in poses) > 200
