@@ -4,7 +4,11 @@ Two views side by side, as the app has them: the live view (layer "raw") and
 the preview (layers "raw" and "reconstructed", the latter coloured by
 per-joint error).  The demo take's two dancers are replayed in real time by
 a ReplaySource on its own thread into a latest-frame consumer; a GUI timer
-polls it and, for a new frame, calls set_layer on both views.  Printed per
+polls it and, for a new frame, calls set_layer on both views, with joint
+names so each dancer has its label at the head.  As the window does while
+recording, a 10 Hz timer sets the capture state (``--capture-state``,
+default ``recording``: the red frame and "● REC mm:ss.s" painted over both
+views).  Printed per
 view: paints per second (frameSwapped), frames painted of those that
 arrived, and the latency from set_layer to the next frameSwapped and from
 the frame's arrival to it (mean and p99, ms).  Target (issue): >= 30 paints/s
@@ -102,6 +106,9 @@ def main(argv=None) -> int:
     parser.add_argument("--size", default="640x480", help="each view's size, WxH")
     parser.add_argument("--unthrottled", action="store_true",
                         help="repaint on every poll to measure the highest paint rate")
+    parser.add_argument("--capture-state", default="recording",
+                        help="the overlay painted on both views (idle, waiting, armed, countdown, recording)")
+    parser.add_argument("--follow", action="store_true", help="both views follow the dancers")
     args = parser.parse_args(argv)
     width, height = (int(v) for v in args.size.split("x"))
 
@@ -118,6 +125,7 @@ def main(argv=None) -> int:
     take = open_take(DEMO_TAKE)
     motion = take.motion
     parents = motion.joint_set.parents
+    names = motion.joint_set.names
     # A stand-in for the BVH reconstruction: the viewport's cost does not depend
     # on where the pose came from, only on its size.
     rng = np.random.default_rng(0)
@@ -131,6 +139,9 @@ def main(argv=None) -> int:
         v.setFixedSize(width, height)
         layout.addWidget(v)
     window.show()
+    for v in (live, preview):
+        v.set_body_names(["Ana", ""])
+        v.set_follow(args.follow)
     clocks = {"live": SwapClock(live), "preview": SwapClock(preview)}
 
     latest = StampedLatest()
@@ -147,12 +158,13 @@ def main(argv=None) -> int:
             frame, arrival_s = last[0], None
         else:
             return
-        live.set_layer("raw", parents, frame.positions_m, frame.states)
+        live.set_layer("raw", parents, frame.positions_m, frame.states, joint_names=names)
         clocks["live"].updated(arrival_s)
         reconstructed = frame.positions_m + wobble
         errors = np.linalg.norm(reconstructed - frame.positions_m, axis=-1)
-        preview.set_layer("raw", parents, frame.positions_m, frame.states)
-        preview.set_layer("reconstructed", parents, reconstructed, errors_m=errors)
+        preview.set_layer("raw", parents, frame.positions_m, frame.states, joint_names=names)
+        preview.set_layer("reconstructed", parents, reconstructed, errors_m=errors,
+                          joint_names=names)
         clocks["preview"].updated(arrival_s)
         if args.unthrottled:
             live.update()
@@ -160,6 +172,16 @@ def main(argv=None) -> int:
 
     timer = QtCore.QTimer(timerType=QtCore.Qt.TimerType.PreciseTimer, interval=args.poll_ms)
     timer.timeout.connect(poll)
+    started_s = time.perf_counter()
+
+    def show_state():
+        for v in (live, preview):
+            v.set_capture_state(args.capture_state, seconds_left=3,
+                                elapsed_s=time.perf_counter() - started_s)
+
+    state_timer = QtCore.QTimer(interval=100)  # the window's 10 Hz
+    state_timer.timeout.connect(show_state)
+    show_state()
 
     # Warm up (shader compilation, first buffers), run a second, then count from zero.
     for _ in range(20):
@@ -169,6 +191,7 @@ def main(argv=None) -> int:
     live.doneCurrent()
     source.start()
     timer.start()
+    state_timer.start()
     deadline = time.perf_counter() + 1.0
     while time.perf_counter() < deadline:
         app.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 10)
@@ -183,11 +206,13 @@ def main(argv=None) -> int:
     arrived = latest.arrived - arrived_before
 
     timer.stop()
+    state_timer.stop()
     source.stop()
     window.close()
     take.close()
 
-    print(f"renderer: {renderer}; two views {width}x{height}, two dancers, "
+    print(f"renderer: {renderer}; two views {width}x{height}, two dancers, labels, "
+          f"overlay {args.capture_state}{', follow' if args.follow else ''}, "
           f"{elapsed:.1f} s, poll {args.poll_ms} ms{', unthrottled' if args.unthrottled else ''}")
     print(f"frames arrived: {arrived} ({arrived / elapsed:.1f}/s)")
     ok = True
