@@ -222,7 +222,8 @@ def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:
     """One-body :class:`Motion` of the BVH's joints (not its End Sites).
 
     Positions are forward kinematics in metres = file units x ``scale`` (the
-    file's metres per unit, see :func:`guess_bvh_units`), in the file's own axes (a Y-up BVH stays Y-up; there is no sensor to face).
+    file's metres per unit, see :func:`guess_bvh_units`), in the file's own
+    axes (a Y-up BVH stays Y-up; there is no sensor to face).
     Frame i is at ``i * frame_time_s``; every joint is TRACKED.
     """
     if not bvh.frame_time_s > 0:
@@ -272,16 +273,16 @@ class BvhUnits:
         return self.span * self.metres_per_unit
 
     def finding(self) -> str:
-        """What the guess rests on, for the user: ``units look like centimetres
-        (skeleton 248 cm end to end along its bones)``."""
+        """The guess and what it rests on, for the user: ``units look like
+        centimetres (skeleton 248 cm end to end along its bones); read as such``."""
         title = BVH_UNIT_NAMES.get(self.name, self.name)
         if not self.span > 0:
-            return f"units unknown (the skeleton has no size), taken as {title}"
+            return f"units unknown (the skeleton has no size); read as {title}"
         size = f"{self.span:.0f}" if self.span >= 100 else f"{self.span:.3g}"
         size += " units" if self.name == "cmu" else f" {self.name}"
         if self.name not in ("m", "cm", "mm"):
             size += f" = {self.span_m:.2f} m"
-        return f"units look like {title} (skeleton {size} end to end along its bones)"
+        return f"units look like {title} (skeleton {size} end to end along its bones); read as such"
 
 
 def guess_bvh_units(bvh: Bvh, choices: dict[str, float] = BVH_UNITS) -> BvhUnits:

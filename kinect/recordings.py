@@ -82,7 +82,7 @@ def open_recording(path: str | os.PathLike, *, fmt: str | None = None,
         if bvh_units is None:
             guess = guess_bvh_units(bvh)
             bvh_units = guess.name
-            tell(located(f"{guess.finding()}; read as such", path=path))
+            tell(located(guess.finding(), path=path))
         motion = bvh_to_motion(bvh, scale=BVH_UNITS[bvh_units])
         return replace(motion, meta={**motion.meta, "bvh_units": bvh_units})
     motion = datasets.read_dataset(path, fmt=fmt, fps_in=fps_in)

@@ -102,7 +102,7 @@ def test_the_units_of_every_shared_bvh_are_inferred_and_reported(data_dir, relpa
     guess = guess_bvh_units(read_bvh(path))
     assert guess.name == units
     motion, lines = opened(path)
-    assert lines == [f"{path}: {guess.finding()}; read as such"]
+    assert lines == [f"{path}: {guess.finding()}"]
     assert motion.meta["bvh_units"] == units
     # A person: the hips stand between 0.5 and 1.2 m above the feet in metres.
     p = motion.positions_m[:, 0]
@@ -125,7 +125,7 @@ def test_cmu_units_are_cmus_published_scale(data_dir):
     guess = guess_bvh_units(read_bvh(data_dir / CMU))
     assert guess.metres_per_unit == pytest.approx(0.056444, abs=1e-6)
     assert guess.finding() == ("units look like CMU motion capture units (skeleton 39.3 units = "
-                               "2.22 m end to end along its bones)")
+                               "2.22 m end to end along its bones); read as such")
 
 
 def test_given_units_are_used_and_not_reported(data_dir):
@@ -146,7 +146,9 @@ def test_our_own_bvh_reads_back_at_the_take_s_positions(tmp_path, units, profile
     for converted in convert_to_bvh_files(take, tmp_path, name="duet", units=units, profile=profile):
         motion, lines = opened(converted.path)
         assert motion.meta["bvh_units"] == units
-        assert lines == [f"{converted.path}: {guess_bvh_units(read_bvh(converted.path)).finding()}; "
+        span = guess_bvh_units(read_bvh(converted.path)).span
+        said = {"cm": f"centimetres (skeleton {span:.0f} cm", "m": f"metres (skeleton {span:.3g} m"}
+        assert lines == [f"{converted.path}: units look like {said[units]} end to end along its bones); "
                          "read as such"]
         grid = resample_body(take, converted.body, fps=30.0)
         # BVH space to camera space: X and Z negated.
@@ -168,7 +170,7 @@ def test_a_skeleton_without_size_is_read_in_metres_and_said_so(tmp_path):
                     "MOTION\nFrames: 2\nFrame Time: 0.1\n1 2 3 0\n1 2 3 0\n")
     motion, lines = opened(flat)
     assert motion.meta["bvh_units"] == "m"
-    assert lines == [f"{flat}: units unknown (the skeleton has no size), taken as metres; read as such"]
+    assert lines == [f"{flat}: units unknown (the skeleton has no size); read as metres"]
 
 
 def test_position_channels_below_the_root_count_as_bones(tmp_path):
