@@ -346,8 +346,7 @@ class PreviewPane(QtWidgets.QWidget):
         """Names to both views, the table's Dancer column wide enough, the table redrawn."""
         names = self._body_names()
         for view in (self.raw_view, self.reconstructed_view):
-            if hasattr(view, "set_body_names"):  # SkeletonView gains it with the head labels
-                view.set_body_names(names)
+            view.set_body_names(names)
         self._fit_dancer_column()
         if self._last_drawn is not None:
             frame, reconstructed_m, have = self._last_drawn

@@ -136,9 +136,16 @@ def test_the_table_names_and_colours_each_dancer(qtbot, pane, demo, demo_bvh):
     assert pane.table.columnWidth(0) >= metrics.horizontalAdvance("Dancer 2")
 
 
-def test_live_names_are_used_until_a_recording_brings_its_own(qtbot, pane, demo):
+def test_live_names_are_used_until_a_recording_brings_its_own(qtbot, pane, demo, demo_bvh,
+                                                             monkeypatch):
+    told = {pane.raw_view: [], pane.reconstructed_view: []}
+    for view, calls in told.items():
+        monkeypatch.setattr(view, "set_body_names",
+                            lambda names, _view=view, _calls=calls: (
+                                _calls.append(list(names)), type(_view).set_body_names(_view, names)))
     pane.set_joint_set(demo.joint_set)
     pane.set_body_names(["", "Ben"])
+    assert all(calls[-1] == ["", "Ben"] for calls in told.values())
     for i in range(35):
         pane.show_live(demo.frame(i))
         qtbot.waitUntil(lambda: pane._live_frame is None, timeout=2000)
@@ -146,6 +153,14 @@ def test_live_names_are_used_until_a_recording_brings_its_own(qtbot, pane, demo)
     # Renaming redraws the table at once.
     pane.set_body_names(["Ana", "Ben"])
     assert set(_dancer_cells(pane)) == {("Ana", body_hex(0)), ("Ben", body_hex(1))}
+    # A recording under review brings its own names, to the table and both views.
+    named = dataclasses.replace(demo, meta={**demo.meta, "body_names": ["Cleo", "Dan"]})
+    pane.set_recorded(named, demo_bvh)
+    assert set(_dancer_cells(pane)) == {("Cleo", body_hex(0)), ("Dan", body_hex(1))}
+    assert all(calls[-1] == ["Cleo", "Dan"] for calls in told.values())
+    # Back to live frames: the live names again.
+    pane.show_live(demo.frame(40))
+    assert all(calls[-1] == ["Ana", "Ben"] for calls in told.values())
 
 
 def test_new_files_for_the_shown_take_redraw_at_once(qtbot, pane, demo, demo_bvh):
