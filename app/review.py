@@ -3,43 +3,71 @@
 :class:`ReviewPane` holds a :class:`convert.motion.Motion` and a current
 frame; it draws nothing in 3D itself but announces the frame with
 ``frame_changed(index)``, which the main window forwards to the viewports
-and to :meth:`app.preview.PreviewPane.show_recorded`.
+and to :meth:`app.preview.PreviewPane.show_recorded`.  A banner names the
+file under review, so the screen never passes for the live sensor.
 
-Playback is drift-free and honours the take's own timing: a ~60 Hz QTimer
-reads a QElapsedTimer, multiplies by the speed and adds that to the time the
-playback started from; the frame shown is the last one whose timestamp is at
-or before that time, so a gap in the recording lasts as long as it did.  A
-speed change or a seek restarts the reckoning from the current time.
+Timing is :class:`kinect.playback.Playback` on the pane's injected clock
+(the take's own timing, drift-free, gaps last as long as they did); a ~60 Hz
+QTimer runs only while playing and only asks the model which frame shows.
 
-Export runs :class:`app.workers.ConversionWorker` (the pipeline on its own
-thread) with a progress dialog whose Cancel stops it between steps; a bad
-option or folder ends in a message box with the error's one line.
+Keys (:data:`SHORTCUTS`, the table the Help dialog lists) are QActions on
+the pane with a widget-with-children context: they work while the pane or
+one of its controls has the focus, never in a text field elsewhere.
+
+Export asks for the options and folder (default: the session's takes
+folder, created if missing), asks "Replace / Keep both / Cancel" before
+converting over existing files, then converts on a worker
+(:func:`app.workers.conversion_worker`) behind a progress dialog that
+closes for good however the worker ends.
 """
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pyqtgraph as pg
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 
+from app.palette import body_hex
 from app.settings import Settings, conversion_fields, folder_field
-from app.workers import ConversionWorker
+from app.text import body_label, format_clock
+from app.workers import WorkerBug, WorkerProgress, conversion_worker, error_line, start_worker
+from convert.bvh import BVH_UNITS
 from convert.errors import ConvertError
 from convert.motion import NOT_TRACKED, Motion
+from convert.names import bvh_paths, free_stem
+from convert.timing import dancers
+from kinect.playback import Clock, Playback, check_speed
+
+log = logging.getLogger(__name__)
 
 SPEEDS = (0.25, 0.5, 1.0, 1.5, 2.0, 4.0)
 TICK_MS = 16  # ~60 Hz: finer than any sensor's frame rate
 AXIS_PENS = (("x", (235, 87, 87)), ("y", (111, 207, 151)), ("z", (86, 156, 240)))
 MARKER_PEN = pg.mkPen((250, 250, 250), width=2)
+BANNER_STYLE = ("QLabel { background: #1d4f7a; color: white; font-weight: bold;"
+                " padding: 4px 8px; border-radius: 3px; }")
+SHUTDOWN_WAIT_MS = 60_000  # a conversion stops between steps; one step of an hour-long take
 
+# The playback keys: (keys, what, the pane's method). SHORTCUTS and the actions come from here.
+_KEYS = (
+    (("Space",), "Play / pause", "toggle_play"),
+    (("Left",), "One frame back", "step_back"),
+    (("Right",), "One frame forward", "step_forward"),
+    (("Home",), "First frame", "first_frame"),
+    (("End",), "Last frame", "last_frame"),
+    (("J", "["), "Slower", "slower"),
+    (("K",), "Pause", "pause"),
+    (("L", "]"), "Faster", "faster"),
+)
+SHORTCUTS: list[tuple[str, str]] = [(" or ".join(keys), what) for keys, what, _ in _KEYS]
+"""(keys, what) of every playback key, for Help > Keyboard shortcuts."""
 
-def format_time(seconds: float) -> str:
-    """``mm:ss.s``, e.g. 75.34 -> ``01:15.3``."""
-    tenths = max(0, int(round(seconds * 10)))
-    minutes, tenths = divmod(tenths, 600)
-    return f"{minutes:02d}:{tenths // 10:02d}.{tenths % 10}"
+REPLACE, KEEP_BOTH, CANCEL = "replace", "keep both", "cancel"
 
 
 def _export_name(motion: Motion | None, path: str | Path | None) -> str:
@@ -53,14 +81,47 @@ def _export_name(motion: Motion | None, path: str | Path | None) -> str:
     return "take"
 
 
+def step_icon(forward: bool, color: QtGui.QColor, size_px: int = 32) -> QtGui.QIcon:
+    """A frame-step icon: a triangle against a bar (``▶|`` forward, ``|◀`` back).
+
+    Qt's standard pixmaps have seek and skip icons only, which read as
+    "fast" and "next track", not "one frame".
+    """
+    pixmap = QtGui.QPixmap(size_px, size_px)
+    pixmap.fill(QtCore.Qt.GlobalColor.transparent)
+    painter = QtGui.QPainter(pixmap)
+    painter.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
+    painter.setPen(QtCore.Qt.PenStyle.NoPen)
+    painter.setBrush(color)
+    s = size_px
+    bar_w, top, bottom = 0.12 * s, 0.2 * s, 0.8 * s
+    if forward:
+        tip, base, bar_x = 0.70 * s, 0.22 * s, 0.76 * s
+    else:
+        tip, base, bar_x = 0.30 * s, 0.78 * s, 0.24 * s - bar_w
+    painter.drawPolygon(QtGui.QPolygonF([QtCore.QPointF(base, top), QtCore.QPointF(base, bottom),
+                                         QtCore.QPointF(tip, s / 2)]))
+    painter.drawRect(QtCore.QRectF(bar_x, top, bar_w, bottom - top))
+    painter.end()
+    return QtGui.QIcon(pixmap)
+
+
+def _swatch(slot: int, size_px: int = 12) -> QtGui.QIcon:
+    """A square of body slot ``slot``'s colour, for the dancer selector."""
+    pixmap = QtGui.QPixmap(size_px, size_px)
+    pixmap.fill(QtGui.QColor(body_hex(slot)))
+    return QtGui.QIcon(pixmap)
+
+
 class ExportDialog(QtWidgets.QDialog):
     """The conversion options and output folder; defaults from :class:`Settings`.
 
+    ``folder`` is the folder offered (default: the settings' output folder).
     :meth:`options` gives the pipeline's keyword options, :meth:`folder` the
     output folder.  Nothing is written to the settings.
     """
 
-    def __init__(self, settings: Settings, parent=None):
+    def __init__(self, settings: Settings, parent=None, *, folder: Path | None = None):
         super().__init__(parent)
         self.setWindowTitle("Export BVH")
         form = QtWidgets.QFormLayout(self)
@@ -68,7 +129,8 @@ class ExportDialog(QtWidgets.QDialog):
         fields = conversion_fields(settings)
         self.method, self.profile, self.units = fields["method"], fields["profile"], fields["units"]
         self.fps, self.rotation_order = fields["fps"], fields["rotation_order"]
-        row, self.folder_edit = folder_field(settings.output_dir, "Folder for the BVH files", self)
+        row, self.folder_edit = folder_field(folder if folder is not None else settings.output_dir,
+                                             "Folder for the BVH files", self)
 
         form.addRow("Method", self.method)
         form.addRow("Profile", self.profile)
@@ -92,37 +154,54 @@ class ExportDialog(QtWidgets.QDialog):
 
 
 class ReviewPane(QtWidgets.QWidget):
-    """Transport controls, a timeline, a joint-trajectory plot and BVH export (module docstring).
+    """A banner, transport controls, a timeline, a joint-trajectory plot and BVH export
+    (module docstring).
+
+    ``takes_dir()`` gives the session's takes folder, the export's default
+    (else the settings' output folder); ``clock`` (monotonic seconds) drives
+    playback, a fake one in tests.
 
     ``frame_changed(index)`` is emitted whenever the current frame changes,
     by playback, stepping, seeking, the slider or the plot's marker.
     ``exported(paths)`` gives the BVH files an export wrote,
     ``export_failed(message)`` the one-line error an export ended with (also
-    shown in a message box).
+    shown in a message box).  ``units_changed(units)`` asks for the BVH file
+    under review to be opened again in ``units``: a key of
+    :data:`convert.bvh.BVH_UNITS`, or None to guess them (as
+    ``open_recording(bvh_units=...)`` takes it).  :attr:`playback_actions` are the
+    playback keys' QActions (also the pane's ``actions()``), for a menu.
     """
 
     frame_changed = QtCore.Signal(int)
     exported = QtCore.Signal(list)
     export_failed = QtCore.Signal(str)
+    units_changed = QtCore.Signal(object)
 
-    def __init__(self, settings: Settings | None = None, parent=None):
+    def __init__(self, settings: Settings | None = None,
+                 takes_dir: Callable[[], Path] | None = None, parent=None, *,
+                 clock: Clock = time.monotonic):
         super().__init__(parent)
         self.settings = settings if settings is not None else Settings(parent=self)
+        self._takes_dir = takes_dir
+        self._clock = clock
         self._motion: Motion | None = None
         self._name = "take"
-        self._times_rel_s = np.zeros(0)
-        self._frame = 0
         self._speed = 1.0
         self._loop = False
-        self._clock = QtCore.QElapsedTimer()
-        self._start_time_s = 0.0
-        self._worker: ConversionWorker | None = None
-        self._progress: QtWidgets.QProgressDialog | None = None
+        self._playback = Playback(np.zeros(0), frame_time_s=0.0, clock=clock)
+        self._frame = 0
+        self._worker = None
+        self._export_label = Path(self._name)
+        self._created: Path | None = None  # the folder the export made, to say so
+        self._progress: WorkerProgress | None = None
+        self._closing = False
+        self.setFocusPolicy(QtCore.Qt.FocusPolicy.StrongFocus)
         self._timer = QtCore.QTimer(self)
         self._timer.setInterval(TICK_MS)
         self._timer.setTimerType(QtCore.Qt.TimerType.PreciseTimer)
         self._timer.timeout.connect(self._tick)
         self._build()
+        self._build_actions()
         self._update_controls()
         app = QtWidgets.QApplication.instance()
         if app is not None:
@@ -133,23 +212,37 @@ class ReviewPane(QtWidgets.QWidget):
     def _build(self) -> None:
         style = self.style()
         icon = QtWidgets.QStyle.StandardPixmap
+        self.banner = QtWidgets.QLabel()
+        self.banner.setStyleSheet(BANNER_STYLE)
+        self.units_box = QtWidgets.QComboBox()
+        self.units_box.setToolTip("The units the BVH file's numbers are in (auto: guessed "
+                                  "from the skeleton's size)")
+        self.units_box.activated.connect(
+            lambda i: self.units_changed.emit(self.units_box.itemData(i)))
+        self.units_label = QtWidgets.QLabel("Units:")
+        banner_row = QtWidgets.QHBoxLayout()
+        banner_row.addWidget(self.banner, 1)
+        banner_row.addWidget(self.units_label)
+        banner_row.addWidget(self.units_box)
+
         self.play_button = QtWidgets.QToolButton()
-        self.play_button.setToolTip("Play / pause")
+        self.play_button.setToolTip("Play / pause (Space)")
         self.play_button.clicked.connect(self.toggle_play)
         self._play_icon = style.standardIcon(icon.SP_MediaPlay)
         self._pause_icon = style.standardIcon(icon.SP_MediaPause)
+        ink = self.palette().color(QtGui.QPalette.ColorRole.ButtonText)
         self.back_button = QtWidgets.QToolButton()
-        self.back_button.setIcon(style.standardIcon(icon.SP_MediaSeekBackward))
-        self.back_button.setToolTip("One frame back")
-        self.back_button.clicked.connect(lambda: self.step(-1))
+        self.back_button.setIcon(step_icon(False, ink))
+        self.back_button.setToolTip("One frame back (Left)")
+        self.back_button.clicked.connect(self.step_back)
         self.forward_button = QtWidgets.QToolButton()
-        self.forward_button.setIcon(style.standardIcon(icon.SP_MediaSeekForward))
-        self.forward_button.setToolTip("One frame forward")
-        self.forward_button.clicked.connect(lambda: self.step(1))
+        self.forward_button.setIcon(step_icon(True, ink))
+        self.forward_button.setToolTip("One frame forward (Right)")
+        self.forward_button.clicked.connect(self.step_forward)
         self.slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
         self.slider.valueChanged.connect(self._slider_moved)
         self.speed_box = QtWidgets.QComboBox()
-        self.speed_box.setToolTip("Playback speed")
+        self.speed_box.setToolTip("Playback speed (J or [ slower, L or ] faster)")
         for speed in SPEEDS:
             self.speed_box.addItem(f"{speed:g}×", speed)
         self.speed_box.setCurrentIndex(SPEEDS.index(1.0))
@@ -178,18 +271,24 @@ class ReviewPane(QtWidgets.QWidget):
         self.joint_box = QtWidgets.QComboBox()
         self.joint_box.setToolTip("Which joint to plot")
         self.joint_box.currentIndexChanged.connect(self._update_plot)
+        # The curves' key lives in this row, not on the plot, where it would hide the curves.
+        self.axis_key = QtWidgets.QLabel("  ".join(
+            f"<span style='color:rgb{color}'>━ {axis}</span>" for axis, color in AXIS_PENS))
+        self.axis_key.setTextFormat(QtCore.Qt.TextFormat.RichText)
         selectors = QtWidgets.QHBoxLayout()
         selectors.addWidget(QtWidgets.QLabel("Trajectory of"))
         selectors.addWidget(self.body_box)
         selectors.addWidget(self.joint_box)
         selectors.addStretch(1)
+        selectors.addWidget(self.axis_key)
 
         self.plot = pg.PlotWidget()
         self.plot.setMinimumHeight(140)
         self.plot.setLabel("bottom", "time", units="s")
+        # Always metres: an SI prefix would turn a 20 m misread into "0.02 km".
+        self.plot.getAxis("left").enableAutoSIPrefix(False)
         self.plot.setLabel("left", "position", units="m")
-        self.plot.addLegend(offset=(8, 8))
-        self.curves = {axis: self.plot.plot([], [], name=axis, pen=pg.mkPen(color, width=1.5),
+        self.curves = {axis: self.plot.plot([], [], pen=pg.mkPen(color, width=1.5),
                                             connect="finite")
                        for axis, color in AXIS_PENS}
         self.marker = pg.InfiniteLine(pos=0.0, angle=90, movable=True, pen=MARKER_PEN)
@@ -199,9 +298,22 @@ class ReviewPane(QtWidgets.QWidget):
 
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
+        layout.addLayout(banner_row)
         layout.addLayout(transport)
         layout.addLayout(selectors)
         layout.addWidget(self.plot, 1)
+
+    def _build_actions(self) -> None:
+        self.playback_actions: list[QtGui.QAction] = []
+        for keys, what, method in _KEYS:
+            action = QtGui.QAction(what, self)
+            action.setShortcuts([QtGui.QKeySequence(k) for k in keys])
+            # Only while the focus is in this pane: arrows and letters stay with
+            # the text fields and lists elsewhere in the window.
+            action.setShortcutContext(QtCore.Qt.ShortcutContext.WidgetWithChildrenShortcut)
+            action.triggered.connect(getattr(self, method))
+            self.addAction(action)
+            self.playback_actions.append(action)
 
     # -- the model ----------------------------------------------------------------------------
 
@@ -215,7 +327,7 @@ class ReviewPane(QtWidgets.QWidget):
 
     @property
     def is_playing(self) -> bool:
-        return self._timer.isActive()
+        return self._playback.playing
 
     @property
     def speed(self) -> float:
@@ -225,44 +337,91 @@ class ReviewPane(QtWidgets.QWidget):
     def loop(self) -> bool:
         return self._loop
 
-    def set_motion(self, motion: Motion | None, *, path: str | Path | None = None) -> None:
+    @property
+    def banner_text(self) -> str:
+        return self.banner.text()
+
+    @property
+    def exporting(self) -> bool:
+        return self._worker is not None
+
+    def set_motion(self, motion: Motion | None, *, path: str | Path | None = None,
+                   bvh_units: str | None = None) -> None:
         """Show ``motion`` from its first frame, paused (does not emit frame_changed).
 
         ``path``, the file it was read from, names the exported BVH files
-        (else the dataset file in its metadata, else ``take``).
+        (else the dataset file in its metadata, else ``take``) and the
+        banner.  A BVH file (``meta["format"] == "bvh"``) gets the units
+        selector, showing ``bvh_units``, the units it was opened with (a key
+        of :data:`convert.bvh.BVH_UNITS`, None when guessed: "auto" then
+        names the guess, ``meta["bvh_units"]``).
         """
         self.pause()
         self._motion = motion
         self._name = _export_name(motion, path)
         self._frame = 0
-        self._times_rel_s = (np.zeros(0) if motion is None or motion.n_frames == 0
-                             else motion.times_s - motion.times_s[0])
+        if motion is None or motion.n_frames == 0:
+            self._playback = Playback(np.zeros(0), frame_time_s=0.0, clock=self._clock)
+        else:
+            self._playback = Playback(motion.times_s, frame_time_s=motion.frame_time_s,
+                                      clock=self._clock, speed=self._speed)
+        self._playback.loop = self._loop
+        names = motion.meta.get("body_names") if motion is not None else None
         with QtCore.QSignalBlocker(self.body_box), QtCore.QSignalBlocker(self.joint_box):
             self.body_box.clear()
             self.joint_box.clear()
             if motion is not None:
                 occupied = np.flatnonzero((motion.body_ids != 0).any(axis=0))
-                for number, body in enumerate(occupied if occupied.size else [0], start=1):
-                    self.body_box.addItem(f"Dancer {number}", int(body))
+                for slot in (occupied if occupied.size else [0]):
+                    self.body_box.addItem(_swatch(int(slot)), body_label(int(slot), names), int(slot))
                 self.joint_box.addItems(list(motion.joint_set.names))
         self.body_box.setVisible(self.body_box.count() > 1)
+        self._set_banner(motion, path)
+        self._set_units_choice(motion, bvh_units)
         self._update_plot()
         self._update_controls()
+        if motion is not None and self.isVisible():
+            # The keys act on what the user just opened.
+            self.setFocus(QtCore.Qt.FocusReason.OtherFocusReason)
+
+    def _set_banner(self, motion: Motion | None, path: str | Path | None) -> None:
+        if motion is None:
+            self.banner.setText("Nothing to review")
+            self.banner.setToolTip("")
+            return
+        source = path if path is not None else motion.meta.get("source")
+        name = Path(str(source)).name if source else "recording"
+        n = len(dancers(motion))
+        self.banner.setText(f"Reviewing {name} ({n} dancer{'' if n == 1 else 's'}, "
+                            f"{format_clock(motion.duration_s)})")
+        self.banner.setToolTip(str(Path(str(source)).resolve()) if source else "")
+
+    def _set_units_choice(self, motion: Motion | None, bvh_units: str | None) -> None:
+        shown = motion is not None and motion.meta.get("format") == "bvh"
+        self.units_box.setVisible(shown)
+        self.units_label.setVisible(shown)
+        if not shown:
+            return
+        guessed = motion.meta.get("bvh_units") if bvh_units is None else None
+        with QtCore.QSignalBlocker(self.units_box):
+            self.units_box.clear()
+            self.units_box.addItem(f"auto ({guessed})" if guessed else "auto", None)
+            for units in BVH_UNITS:
+                self.units_box.addItem(units, units)
+            self.units_box.setCurrentIndex(0 if bvh_units is None
+                                           else max(self.units_box.findData(bvh_units), 0))
 
     def play(self) -> None:
         """Play from the current frame (from the start if at the end and not looping)."""
-        if self._n_frames < 2 or self.is_playing:
-            return
-        if self._frame == self._n_frames - 1:
-            self._frame = 0
-            self._show_frame()
-        self._restart_clock()
-        self._timer.start()
-        self._update_controls()
+        self._playback.play()
+        if self._playback.playing:
+            self._timer.start()
+        self._sync()
 
     def pause(self) -> None:
+        self._playback.pause()
         self._timer.stop()
-        self._update_controls()
+        self._sync()
 
     def toggle_play(self) -> None:
         if self.is_playing:
@@ -272,28 +431,31 @@ class ReviewPane(QtWidgets.QWidget):
 
     def step(self, n: int = 1) -> None:
         """Pause and move ``n`` frames (negative: back), stopping at either end."""
-        self.pause()
-        self.seek(self._frame + int(n))
+        self._playback.step(n)
+        self._timer.stop()
+        self._sync()
+
+    def step_back(self) -> None:
+        self.step(-1)
+
+    def step_forward(self) -> None:
+        self.step(1)
+
+    def first_frame(self) -> None:
+        self.seek(0)
+
+    def last_frame(self) -> None:
+        self.seek(self._playback.n_frames - 1)
 
     def seek(self, frame: int) -> None:
         """Go to ``frame`` (clamped to the motion); playback goes on from there."""
-        if self._n_frames == 0:
-            return
-        frame = int(np.clip(frame, 0, self._n_frames - 1))
-        if self.is_playing:
-            self._start_time_s = float(self._times_rel_s[frame])
-            self._clock.restart()
-        if frame != self._frame:
-            self._frame = frame
-            self._show_frame()
+        self._playback.seek(frame)
+        self._sync()
 
     def set_speed(self, speed: float) -> None:
         """Playback speed factor (> 0); the combo shows it, adding an entry if it is new."""
-        speed = float(speed)
-        if not (np.isfinite(speed) and speed > 0):
-            raise ValueError(f"speed must be a positive number, got {speed}")
-        if self.is_playing:
-            self._restart_clock()
+        speed = check_speed(speed)
+        self._playback.set_speed(speed)
         self._speed = speed
         index = self.speed_box.findData(speed)
         if index < 0:
@@ -302,74 +464,61 @@ class ReviewPane(QtWidgets.QWidget):
         with QtCore.QSignalBlocker(self.speed_box):
             self.speed_box.setCurrentIndex(index)
 
+    def slower(self) -> None:
+        """The next lower speed of :data:`SPEEDS` (stays at the lowest)."""
+        lower = [s for s in SPEEDS if s < self._speed]
+        self.set_speed(lower[-1] if lower else SPEEDS[0])
+
+    def faster(self) -> None:
+        """The next higher speed of :data:`SPEEDS` (stays at the highest)."""
+        higher = [s for s in SPEEDS if s > self._speed]
+        self.set_speed(higher[0] if higher else SPEEDS[-1])
+
     def set_loop(self, loop: bool) -> None:
         self._loop = bool(loop)
+        self._playback.loop = self._loop
         with QtCore.QSignalBlocker(self.loop_box):
             self.loop_box.setChecked(self._loop)
 
     def shutdown(self) -> None:
-        """Stop playback and any export (waiting for its thread): for closing the window."""
+        """Stop playback and any export (waiting for it to end): for closing the window."""
         self.pause()
-        worker = self._worker
-        if worker is not None:
-            worker.cancel()
-            worker.wait()
-            self._export_done()
+        if self._worker is None:
+            return
+        self._closing = True
+        self._worker.quit()
+        # The worker stops between steps; its finished signal clears _worker.
+        deadline = QtCore.QDeadlineTimer(SHUTDOWN_WAIT_MS)
+        while self._worker is not None and not deadline.hasExpired():
+            QtCore.QCoreApplication.processEvents(QtCore.QEventLoop.ProcessEventsFlag.AllEvents, 50)
 
     # -- playback -----------------------------------------------------------------------------
 
-    @property
-    def _n_frames(self) -> int:
-        return len(self._times_rel_s)
-
-    @property
-    def _duration_s(self) -> float:
-        return self._motion.duration_s if self._motion is not None else 0.0
-
-    def _playback_time_s(self) -> float:
-        return self._start_time_s + self._clock.nsecsElapsed() * 1e-9 * self._speed
-
-    def _restart_clock(self) -> None:
-        """Make the current playback time (or the current frame's) the new starting point."""
-        self._start_time_s = (self._playback_time_s() if self.is_playing
-                              else float(self._times_rel_s[self._frame]))
-        self._clock.start()
-
     def _tick(self) -> None:
-        t = self._playback_time_s()
-        duration = self._duration_s
-        if t >= duration:
-            if not self._loop:
-                self.pause()
-                self._set_frame(self._n_frames - 1)
-                return
-            # Wrap, keeping the overshoot so that looping does not drift either.
-            t %= duration
-            self._start_time_s = t
-            self._clock.start()
-        frame = int(np.searchsorted(self._times_rel_s, t, side="right")) - 1
-        self._set_frame(max(frame, 0))
+        """The timer's slot: show the frame the playback clock is on."""
+        self._playback.update()
+        if not self._playback.playing:
+            self._timer.stop()
+        self._sync()
 
-    def _set_frame(self, frame: int) -> None:
-        if frame != self._frame:
-            self._frame = frame
-            self._show_frame()
-
-    def _show_frame(self) -> None:
+    def _sync(self) -> None:
+        """Controls from the model; frame_changed when its frame moved."""
+        frame = self._playback.frame
+        changed = frame != self._frame
+        self._frame = frame
         self._update_controls()
-        self.frame_changed.emit(self._frame)
+        if changed:
+            self.frame_changed.emit(frame)
 
     def _slider_moved(self, value: int) -> None:
         self.seek(value)
 
     def _marker_dragged(self) -> None:
-        if self._n_frames == 0:
-            return
-        frame = int(np.searchsorted(self._times_rel_s, self.marker.value(), side="right")) - 1
-        self.seek(max(frame, 0))
+        if self._playback.n_frames:
+            self.seek(self._playback.frame_at(self.marker.value()))
 
     def _update_controls(self) -> None:
-        n = self._n_frames
+        n = self._playback.n_frames
         for widget in (self.play_button, self.back_button, self.forward_button, self.slider,
                        self.export_button):
             widget.setEnabled(n > 0)
@@ -382,8 +531,8 @@ class ReviewPane(QtWidgets.QWidget):
         if n == 0:
             self.time_label.setText("no recording")
             return
-        now_s = float(self._times_rel_s[self._frame])
-        self.time_label.setText(f"{format_time(now_s)} / {format_time(self._duration_s)} "
+        now_s = self._playback.time_of(self._frame)
+        self.time_label.setText(f"{format_clock(now_s)} / {format_clock(self._playback.duration_s)} "
                                 f"(frame {self._frame + 1}/{n})")
         if not self.marker.moving:
             with QtCore.QSignalBlocker(self.marker):
@@ -395,14 +544,19 @@ class ReviewPane(QtWidgets.QWidget):
         if motion is None or joint < 0 or motion.n_frames == 0:
             for curve in self.curves.values():
                 curve.setData([], [])
+            self.plot.setTitle(None)
             return
         body = self.body_box.currentData() or 0
         p = motion.positions_m[:, body, joint].astype(np.float64)
         # A missing joint is a gap in the curve, not a line to a stale value.
         p[motion.states[:, body, joint] == NOT_TRACKED] = np.nan
+        times_rel_s = motion.times_s - motion.times_s[0]
         for k, (axis, _) in enumerate(AXIS_PENS):
-            self.curves[axis].setData(self._times_rel_s, p[:, k], connect="finite")
-        self.plot.setXRange(0.0, self._duration_s, padding=0.02)
+            self.curves[axis].setData(times_rel_s, p[:, k], connect="finite")
+        self.plot.setXRange(0.0, motion.duration_s, padding=0.02)
+        label = body_label(body, motion.meta.get("body_names"))
+        self.plot.setTitle(f"<span style='color:{body_hex(body)}'>{label}</span>: "
+                           f"{self.joint_box.currentText()}")
 
     # -- export -------------------------------------------------------------------------------
 
@@ -410,70 +564,105 @@ class ReviewPane(QtWidgets.QWidget):
         """Ask for the options, then convert in the background (module docstring)."""
         if self._motion is None or self._worker is not None:
             return
-        dialog = ExportDialog(self.settings, self)
+        folder = self._takes_dir() if self._takes_dir is not None else None
+        dialog = ExportDialog(self.settings, self, folder=folder)
         if dialog.exec() != QtWidgets.QDialog.DialogCode.Accepted:
             return
         self.start_export(dialog.folder(), dialog.options())
 
-    def start_export(self, folder: Path, options: dict) -> ConversionWorker | None:
-        """Convert the motion into ``folder`` with the pipeline ``options``; returns the
-        worker, or None when the folder is not usable (the error is shown)."""
-        folder = Path(folder)
-        if not folder.is_dir():
-            # The pipeline would take a missing folder's name for a file name.
-            self._export_error(str(ConvertError("folder does not exist", path=folder)))
-            return None
-        worker = ConversionWorker(self._motion, folder, name=self._name, options=options, parent=self)
-        progress = QtWidgets.QProgressDialog("Converting…", "Cancel", 0, 1000, self)
-        progress.setWindowTitle("Export BVH")
-        progress.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
-        progress.setMinimumDuration(0)
-        progress.setAutoClose(False)
-        progress.setAutoReset(False)
-        progress.canceled.connect(worker.cancel)
-        worker.progress.connect(self._export_progress)
-        worker.finished_ok.connect(self._export_finished)
-        worker.failed.connect(self._export_failed)
-        worker.cancelled.connect(self._export_cancelled)
-        self._worker, self._progress = worker, progress
-        self._update_controls()
-        worker.start()
-        return worker
+    def start_export(self, folder: Path, options: dict) -> bool:
+        """Convert the motion into ``folder`` (created if missing) with the pipeline
+        ``options``; True when the conversion started.
 
-    def _export_progress(self, fraction: float, what: str) -> None:
-        progress = self._progress
-        if progress is not None:
-            progress.setLabelText(what)
-            # A modal progress dialog handles events in setValue: the result may
-            # arrive, and end the export, inside this call.
-            progress.setValue(int(round(1000 * fraction)))
+        Over existing files the user chooses first (:meth:`_ask_existing`):
+        Replace, Keep both (the next free name, ``NAME-2``...) or Cancel.
+        """
+        if self._motion is None or self._worker is not None:
+            return False
+        folder = Path(folder)
+        stem = self._name
+        n_dancers = len(dancers(self._motion))
+        taken = [p for p in bvh_paths(folder, stem, n_dancers) if p.exists()]
+        overwrite = False
+        if taken:
+            other = free_stem(folder, stem, n_dancers)
+            choice = self._ask_existing(taken, bvh_paths(folder, other, n_dancers))
+            if choice == CANCEL:
+                return False
+            overwrite = choice == REPLACE
+            stem = stem if overwrite else other
+        self._created = None
+        if not folder.is_dir():
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                self._export_error(str(ConvertError(
+                    f"cannot create the folder: {exc.strerror or exc}", path=folder)))
+                return False
+            self._created = folder
+        self._start_worker(folder, stem, options, overwrite=overwrite)
+        return True
+
+    def _ask_existing(self, taken: list[Path], instead: list[Path]) -> str:
+        """Replace, Keep both or Cancel, asked before converting over ``taken``;
+        ``instead`` are the names Keep both writes."""
+        folder = taken[0].parent
+        names = ", ".join(p.name for p in taken)
+        verb, them = ("exists", "it") if len(taken) == 1 else ("exist", "them")
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Question, "Export BVH",
+                                    f"{names} already {verb} in {folder}.", parent=self)
+        box.setInformativeText(f"Replace {them}, or keep both and write "
+                               + ", ".join(p.name for p in instead) + "?")
+        replace = box.addButton("Replace", QtWidgets.QMessageBox.ButtonRole.DestructiveRole)
+        keep = box.addButton("Keep both", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+        cancel = box.addButton(QtWidgets.QMessageBox.StandardButton.Cancel)
+        box.setDefaultButton(keep)
+        box.setEscapeButton(cancel)
+        box.exec()
+        clicked = box.clickedButton()
+        box.deleteLater()
+        return REPLACE if clicked is replace else KEEP_BOTH if clicked is keep else CANCEL
+
+    def _start_worker(self, folder: Path, stem: str, options: dict, *, overwrite: bool) -> None:
+        """The one place that runs the conversion: a worker and its progress dialog."""
+        worker = conversion_worker(self._motion, folder, name=stem, options=options,
+                                   overwrite=overwrite)
+        self._progress = WorkerProgress(worker, "Export BVH", "Converting…", self)
+        # Bound methods of this QObject: Qt queues the worker's signals to the UI thread.
+        worker.returned.connect(self._export_finished)
+        worker.errored.connect(self._export_failed)
+        worker.finished.connect(self._export_done)
+        self._worker, self._export_label = worker, folder / stem
+        self._update_controls()
+        start_worker(worker)
 
     def _export_finished(self, results: list) -> None:
-        self._export_done()
+        self._close_progress()
         paths = [r.path for r in results]
-        QtWidgets.QMessageBox.information(self, "Export BVH", "Wrote " + ", ".join(map(str, paths)))
         self.exported.emit(paths)
+        if not self._closing:
+            created = f"Created the folder {self._created}. " if self._created else ""
+            QtWidgets.QMessageBox.information(self, "Export BVH",
+                                              created + "Wrote " + ", ".join(map(str, paths)))
 
-    def _export_failed(self, message: str) -> None:
-        self._export_done()
-        self._export_error(message)
+    def _export_failed(self, exc: Exception) -> None:
+        if isinstance(exc, WorkerBug):
+            log.error("export failed: %s", exc.traceback)
+        self._close_progress()
+        self._export_error(error_line(exc, self._export_label))
 
-    def _export_cancelled(self) -> None:
-        self._export_done()
-
-    def _export_done(self) -> None:
-        """The worker has emitted its result: wait for its thread, drop the dialog."""
+    def _close_progress(self) -> None:
         progress, self._progress = self._progress, None
         if progress is not None:
-            progress.canceled.disconnect()
-            progress.close()
-            progress.deleteLater()
-        worker, self._worker = self._worker, None
-        if worker is not None:
-            worker.wait()
-            worker.deleteLater()
+            progress.done_with_worker()
+
+    def _export_done(self) -> None:
+        """The worker's last signal, however it ended: no dialog left, export possible again."""
+        self._close_progress()
+        self._worker = None
         self._update_controls()
 
     def _export_error(self, message: str) -> None:
-        QtWidgets.QMessageBox.warning(self, "Export BVH", message)
         self.export_failed.emit(message)
+        if not self._closing:
+            QtWidgets.QMessageBox.warning(self, "Export BVH", message)
