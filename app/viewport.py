@@ -134,7 +134,7 @@ REC_FRAME_PX = 6
 ARMED_FRAME_PX = 4
 BADGE_RGBA = (14, 15, 18, 200)  # behind overlay texts and labels: readable over anything
 OVERLAY_MARGIN_PX = 12
-OVERLAY_TEXT_HEIGHT = 0.085  # of the view's height, for "● REC" and "ARMED"
+OVERLAY_TEXT_HEIGHT = 0.065  # of the view's height, for "● REC" and "ARMED"
 OVERLAY_MIN_PX, OVERLAY_MAX_PX = 14, 56
 COUNTDOWN_HEIGHT = 0.5       # of the view's smaller side
 

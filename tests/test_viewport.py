@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("pytestqt")
 pytest.importorskip("pyqtgraph.opengl")
 
-from PySide6 import QtGui  # noqa: E402
+from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 
 from app.palette import body_rgba_f  # noqa: E402
 from app.viewport import (ARMED, ARMED_RGB, CAPTURE_STATES, COUNTDOWN, COUNTDOWN_RGB,  # noqa: E402
@@ -729,3 +729,40 @@ def test_legend_names_the_dancers_layers_and_states_without_cutting_any(qtbot, g
     assert len(np.unique(np.flatnonzero(text.any(axis=1)) // 10)) >= 2  # wrapped into rows
     v.set_layer("reconstructed", PARENTS, None)  # a hidden layer is not listed
     assert count_colour(frame_pixels(v)[-70:], bone_colour(0, "reconstructed")) == 0
+
+
+def test_removing_the_last_layer_starts_the_framing_over(qtbot, demo):
+    # The preview clears its layers for each new recording: the next one is framed.
+    v = new_view(qtbot)
+    v.set_layer("raw", PARENTS, demo.positions_m[0])
+    v.clear_layer("raw")
+    far = demo.positions_m[0] + np.array([0.0, 0.0, 9.0], np.float32)
+    v.set_layer("raw", PARENTS, far)
+    assert all_inside(v, far)
+    assert np.ptp(v.project(far.reshape(-1, 3))[:, 0]) > 0.4 * v.width()
+
+
+def test_after_the_first_dancer_the_camera_settles_on_the_whole_scene(view, gl_required, demo):
+    p = demo.positions_m[0]
+    first = p.copy()
+    first[1] = np.nan  # dancer 2 not yet seen when the camera first fits
+    view.clear_history()
+    view.set_layer("raw", PARENTS, first)
+    assert not all_inside(view, p)
+    for _ in range(30):
+        view.set_layer("raw", PARENTS, p)
+        frame_pixels(view)  # a paint: one settling step
+    assert all_inside(view, p)
+    # The user zooms with the wheel: the camera is theirs, settling stops.
+    event = QtGui.QWheelEvent(QtCore.QPointF(320, 240), QtCore.QPointF(320, 240), QtCore.QPoint(0, 0),
+                              QtCore.QPoint(0, 120), QtCore.Qt.MouseButton.NoButton,
+                              QtCore.Qt.KeyboardModifier.NoModifier, QtCore.Qt.ScrollPhase.NoScrollPhase,
+                              False)
+    view.clear_history()
+    view.set_layer("raw", PARENTS, first)
+    QtWidgets.QApplication.sendEvent(view, event)
+    zoomed = view.opts["distance"]
+    for _ in range(10):
+        view.set_layer("raw", PARENTS, p)
+        frame_pixels(view)
+    assert view.opts["distance"] == zoomed
