@@ -766,3 +766,21 @@ def test_after_the_first_dancer_the_camera_settles_on_the_whole_scene(view, gl_r
         view.set_layer("raw", PARENTS, p)
         frame_pixels(view)
     assert view.opts["distance"] == zoomed
+
+
+@pytest.mark.parametrize("size", [(240, 340), (320, 300), (640, 480), (640, 200)])
+def test_framed_dancers_stay_clear_of_the_legend_and_labels(qtbot, demo, size):
+    v = new_view(qtbot, size)
+    p = demo.positions_m[0]
+    v.set_layer("raw", PARENTS, p, demo.states[0], joint_names=NAMES)
+    font = QtGui.QFont()
+    font.setPointSizeF(LEGEND_POINT_SIZE)
+    rects = legend_layout(["Dancer 1", "Dancer 2", "tracked", "inferred", "missing"], *size,
+                          QtGui.QFontMetricsF(font))
+    legend_top = min(r[1] for r in rects)
+    for name in VIEWS:
+        getattr(v, name)()
+        xy = v.project(p.reshape(-1, 3))
+        assert xy[:, 1].max() < legend_top, (name, size)
+        heads = v.project(p[:, HEAD])
+        assert (heads[:, 1] > 25).all(), (name, size)  # room for the label above
