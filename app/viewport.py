@@ -66,7 +66,7 @@ from app.text import body_label, format_clock
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED
 
 __all__ = ["SkeletonView", "camera_to_world", "error_colors", "layer_geometry", "legend_layout",
-           "head_joint", "LayerGeometry", "LayerStyle", "LAYER_STYLES", "STATE_COLORS",
+           "head_joint", "bone_palette", "LayerGeometry", "LayerStyle", "LAYER_STYLES", "STATE_COLORS",
            "CAPTURE_STATES", "IDLE", "WAITING", "ARMED", "COUNTDOWN", "RECORDING"]
 
 STATE_COLORS: dict[int, tuple[float, float, float, float]] = {
@@ -457,9 +457,13 @@ class SkeletonView(gl.GLViewWidget):
         return list(self._layers)
 
     def set_body_names(self, names: Sequence[str] | None) -> None:
-        """Name the body slots (indexed by slot, "" or None for unnamed), as the
-        labels at the heads and the legend show them (:func:`app.text.body_label`)."""
-        names = None if names is None else tuple(names)
+        """Name the body slots (indexed by slot, "" for unnamed), as the labels at
+        the heads and the legend show them (:func:`app.text.body_label`).  From
+        a file, so untrusted: anything but a list of strings names nobody."""
+        if isinstance(names, (list, tuple)):
+            names = tuple(n if isinstance(n, str) else "" for n in names)
+        else:
+            names = None
         if names != self._body_names:
             self._body_names = names
             self.update()

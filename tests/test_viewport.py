@@ -625,6 +625,11 @@ def test_each_dancer_is_labelled_above_the_head_in_its_colour(view, gl_required,
     assert np.ptp(np.flatnonzero(named.any(axis=0))) > 2 * widths[0]  # "Ana", not "1"
     unnamed = label_band(view, pixels, p[1, HEAD], bone_colour(1))
     assert np.ptp(np.flatnonzero(unnamed.any(axis=0))) == widths[1]  # still "2"
+    for junk in ("Ana", 7, [None, {"x": 1}]):  # body names read from a file: untrusted
+        view.set_body_names(junk)
+        pixels = frame_pixels(view)
+        digit = label_band(view, pixels, p[0, HEAD], bone_colour(0))
+        assert np.ptp(np.flatnonzero(digit.any(axis=0))) == widths[0], junk  # "1" again
 
 
 def border(pixels: np.ndarray, px: int = 3) -> np.ndarray:
