@@ -66,7 +66,7 @@ from app.text import body_label, format_clock
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED
 
 __all__ = ["SkeletonView", "camera_to_world", "error_colors", "layer_geometry", "legend_layout",
-           "head_joint", "bone_palette", "LayerGeometry", "LayerStyle", "LAYER_STYLES", "STATE_COLORS",
+           "head_joint", "bone_palette", "wrap_words", "LayerGeometry", "LayerStyle", "LAYER_STYLES", "STATE_COLORS",
            "CAPTURE_STATES", "IDLE", "WAITING", "ARMED", "COUNTDOWN", "RECORDING"]
 
 STATE_COLORS: dict[int, tuple[float, float, float, float]] = {
@@ -284,6 +284,18 @@ def legend_layout(labels: Sequence[str], width_px: float, height_px: float,
     top = height_px - LEGEND_MARGIN_PX - len(rows) * row_height
     return [(x, top + r * row_height, width, row_height)
             for r, row in enumerate(rows) for x, width in row]
+
+
+def wrap_words(text: str, width_px: float, metrics) -> list[str]:
+    """``text`` in lines no wider than ``width_px`` where its words allow
+    (``metrics.horizontalAdvance``), breaking only between words."""
+    lines: list[str] = []
+    for word in text.split():
+        if lines and metrics.horizontalAdvance(f"{lines[-1]} {word}") <= width_px:
+            lines[-1] = f"{lines[-1]} {word}"
+        else:
+            lines.append(word)
+    return lines
 
 
 def _floor_vertices(grid: Floor) -> tuple[np.ndarray, np.ndarray]:
@@ -715,7 +727,8 @@ class SkeletonView(gl.GLViewWidget):
         return sorted(heads.items())
 
     def _legend_entries(self, slots: list[int]) -> list[tuple[str, str, tuple, float]]:
-        """(label, swatch kind "line"/"dot", RGBA, line width) of the colour key:
+        """(label, swatch kind "line"/"dot"/"scale", RGBA (a tuple of them for a
+        scale), line width) of the colour key:
         the dancers shown (``slots``), the layers when two are, joint states,
         error scale."""
         shown = [(name, layer) for name, layer in self._layers.items() if layer.shown()]
@@ -730,10 +743,9 @@ class SkeletonView(gl.GLViewWidget):
             entries += [(label, "dot", STATE_COLORS[s], 0.0) for s, label in
                         ((TRACKED, "tracked"), (INFERRED, "inferred"), (NOT_TRACKED, "missing"))]
         if any(layer.has_errors for _, layer in shown):
-            full_cm = ERROR_FULL_SCALE_M * 100
-            entries += [(label, "dot", rgba, 0.0) for label, rgba in
-                        zip(("error 0", f"{full_cm / 2:g} cm", f"\u2265 {full_cm:g} cm"),
-                            ERROR_SCALE_COLORS)]
+            # One entry for the scale, its swatch the three colours side by side.
+            entries.append((f"error 0\u2013{ERROR_FULL_SCALE_M * 100:g} cm", "scale",
+                            ERROR_SCALE_COLORS, 0.0))
         return entries
 
     def _paint_legend(self, painter: QtGui.QPainter, slots) -> None:
@@ -767,17 +779,22 @@ class SkeletonView(gl.GLViewWidget):
             text_pen = QtGui.QPen(QtGui.QColor(*LEGEND_TEXT_COLOR))
             for (label, kind, rgba, width), rect in zip(entries, rects):
                 mid_y = rect.center().y()
-                color = QtGui.QColor.fromRgbF(*rgba)
                 if kind == "line":
+                    color = QtGui.QColor.fromRgbF(*rgba)
                     painter.setPen(QtGui.QPen(QtGui.QBrush(color), width + 1,
                                               QtCore.Qt.PenStyle.SolidLine,
                                               QtCore.Qt.PenCapStyle.FlatCap))
                     painter.drawLine(QtCore.QPointF(rect.x(), mid_y),
                                      QtCore.QPointF(rect.x() + 9, mid_y))
+                elif kind == "dot":
+                    painter.setPen(QtCore.Qt.PenStyle.NoPen)
+                    painter.setBrush(QtGui.QColor.fromRgbF(*rgba))
+                    painter.drawEllipse(QtCore.QPointF(rect.x() + 4, mid_y), 4, 4)
                 else:
                     painter.setPen(QtCore.Qt.PenStyle.NoPen)
-                    painter.setBrush(color)
-                    painter.drawEllipse(QtCore.QPointF(rect.x() + 4, mid_y), 4, 4)
+                    for k, band in enumerate(rgba):
+                        painter.setBrush(QtGui.QColor.fromRgbF(*band))
+                        painter.drawRect(QtCore.QRectF(rect.x() + 3.5 * k, mid_y - 4, 3.5, 8))
                 painter.setPen(text_pen)
                 painter.drawText(rect.adjusted(LEGEND_SWATCH_PX, 0, 0, 0),
                                  QtCore.Qt.AlignmentFlag.AlignLeft
@@ -880,9 +897,9 @@ class SkeletonView(gl.GLViewWidget):
                 title, detail = "AUTO-START", "waits until nobody is in view"
             big = self._overlay_font(title)
             small = self._font(max(int(big[0].pixelSize() * 0.45), 11), bold=True)
-            if small[1].horizontalAdvance(detail) > self.width() - 4 * OVERLAY_MARGIN_PX:
-                small = self._font(11, bold=True)
-            self._paint_corner_text(painter, [(title, *big), (detail, *small)], ARMED_RGB)
+            lines = wrap_words(detail, self.width() - 4 * OVERLAY_MARGIN_PX, small[1])
+            self._paint_corner_text(painter, [(title, *big)] + [(line, *small) for line in lines],
+                                    ARMED_RGB)
         elif state == COUNTDOWN and seconds_left is not None:
             text = str(seconds_left)
             size = int(min(self.width(), self.height()) * COUNTDOWN_HEIGHT)

@@ -17,7 +17,7 @@ from app.viewport import (ARMED, ARMED_RGB, CAPTURE_STATES, COUNTDOWN, COUNTDOWN
                           FLOOR_MAJOR_COLOR, IDLE, LAYER_STYLES, LEGEND_MARGIN_PX, LEGEND_POINT_SIZE,
                           RECORDING,
                           REC_RGB, STATE_COLORS, WAITING, SkeletonView, bone_palette,
-                          error_colors, head_joint, layer_geometry, legend_layout)
+                          error_colors, head_joint, layer_geometry, legend_layout, wrap_words)
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED  # noqa: E402
 from convert.skeleton import KINECT_V1, KINECT_V2, NITE2  # noqa: E402
 from kinect.recordings import open_recording  # noqa: E402
@@ -243,7 +243,7 @@ class FixedMetrics:
 
 
 LEGEND_LABELS = ["Dancer 1", "Dancer 2", "raw", "reconstructed", "tracked", "inferred", "missing",
-                 "error 0", "2.5 cm", "\u2265 5 cm"]
+                 "error 0\u20135 cm", "Maria-Jos\u00e9"]
 
 
 @pytest.mark.parametrize("width_px", [160, 320, 640, 1200])
@@ -266,6 +266,16 @@ def test_legend_wraps_into_rows_and_never_cuts_a_label(width_px):
     assert (rows == 1) == (width_px >= 1200)  # one row only where it all fits
     assert boxes[:, 1].max() + 14 == 300 - LEGEND_MARGIN_PX  # the last row on the bottom
     assert legend_layout([], width_px, 300, metrics) == []
+
+
+def test_words_wrap_to_the_width_between_words():
+    metrics = FixedMetrics()
+    text = "recording starts when a dancer appears"
+    lines = wrap_words(text, 7.0 * 16, metrics)
+    assert " ".join(lines) == text
+    assert all(len(line) <= 16 for line in lines) and len(lines) == 3
+    assert wrap_words(text, 1000, metrics) == [text]
+    assert wrap_words("unbreakable", 7.0, metrics) == ["unbreakable"]  # a word is never cut
 
 
 def test_legend_fits_320_px_with_the_real_font(qtbot):
