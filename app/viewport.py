@@ -902,7 +902,8 @@ class SkeletonView(gl.GLViewWidget):
                                     ARMED_RGB)
         elif state == COUNTDOWN and seconds_left is not None:
             text = str(seconds_left)
-            size = int(min(self.width(), self.height()) * COUNTDOWN_HEIGHT)
+            # In steps of 8 px: one cached font for many sizes of the view.
+            size = max(int(min(self.width(), self.height()) * COUNTDOWN_HEIGHT) // 8 * 8, 8)
             font, metrics = self._font(size, bold=True)
             path = QtGui.QPainterPath()
             bounds = metrics.tightBoundingRect(text)
