@@ -1,28 +1,36 @@
 """Replay of a recorded :class:`convert.motion.Motion` as a frame source.
 
-Timing is absolute: frame n is due at ``anchor_clock + (t_n - anchor_t) /
-speed``, where ``(anchor_clock, anchor_t)`` pairs a clock reading with a
-recorded time and changes only on start, seek, speed change and resume.
+Timing is the playback clock's (:class:`kinect.playback.PlaybackClock`, the
+one place that rule lives): frame n is due when the clock's position reaches
+its recorded time, ``anchor_clock + (t_n - anchor_t) / speed``, where the
+anchor pair changes only on start, seek, speed change, pause and resume.
 Nothing accumulates between frames, so there is no drift over a long take,
-and gaps in ``times_s`` are kept (a 2 s gap is a 2 s pause).
+and gaps in ``times_s`` are kept (a 2 s gap is a 2 s pause).  At ``speed``
+None there is no schedule: every frame goes as soon as the consumers take it.
 
-The thread sleeps on an Event for all but the last :data:`_SPIN_S` before a
-frame is due, so stop, seek and pause take effect at once, then yields in a
-loop (``sleep(0)``) until the due time, because an Event wait can overshoot
-by a fraction of a millisecond, more on a loaded machine.
+A replay has no deadline (``live = False``, see :mod:`kinect.source`): a
+full consumer makes it wait rather than drop, so recording a replay at any
+speed copies every frame.
+
+The thread sleeps through the source's ``wait_until`` (on an Event, so stop,
+seek and pause take effect at once).
 
 Delivered frames are read-only views into the motion (no copies).  Their
 ``index`` is the motion's frame index.  Their ``time_s`` is the recorded
-time plus ``loop_count * motion.duration_s``, so that times never decrease
-across loops and the gap from the last frame to the first of the next pass
-is one nominal frame period.  A seek keeps the pass: seeking back makes
-``time_s`` go back too.
+time on a timeline that goes on across loops: each pass starts
+:data:`LOOP_GAP_S` after the end of the previous one (its last frame plus
+one nominal frame period), in ``time_s`` and in the schedule alike.  The
+seam is a jump in the motion (the dancers are elsewhere when the take
+starts again), and a gap longer than the converter's ``max_gap_s`` (0.5 s)
+marks it as such in a take recorded across it: the converter holds over it
+and reports it, rather than interpolating a leap.  The display pauses that
+long at the seam, which is honest.  A seek keeps the pass: seeking back
+makes ``time_s`` go back too.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import threading
 import time
 from typing import Callable
@@ -32,31 +40,35 @@ import numpy as np
 from convert.motion import Motion
 from convert.skeleton import JointSet
 from kinect.errors import KinectError
-from kinect.source import FrameSource, SourceState
+from kinect.playback import PlaybackClock, check_speed
+from kinect.source import FrameSource, SourceState, WaitUntil
 
-# How long before a frame is due the thread stops sleeping and starts yielding.
-_SPIN_S = 0.0015
+# The pause between the end of one pass of a looping replay and the start of
+# the next, in recorded time; longer than the converter's max_gap_s (0.5 s).
+LOOP_GAP_S = 1.0
 
 
 class ReplaySource(FrameSource):
     """Plays ``motion`` at its recorded timing from its own thread.
 
     ``speed`` is the playback rate (2.0 plays twice as fast) or None to
-    deliver every frame as fast as the thread can, with no pacing.  The
-    source never waits for consumers: one that is full drops, as it would
-    live, so a lossless ``speed=None`` replay needs consumers with room for
-    the whole take.
+    deliver every frame as fast as the consumers take it, with no pacing.
+    At any speed a full consumer makes the replay wait, never drop.
 
     ``motion`` must have at least one frame (KinectError otherwise).
-    ``loop`` wraps from the last frame to frame 0.  Playback begins at
-    ``start_frame``; ``start()`` after a stop continues where it stopped,
-    after the end was reached it plays again from ``start_frame``.
+    ``loop`` wraps from the last frame to frame 0, :data:`LOOP_GAP_S` later.
+    Playback begins at ``start_frame``; ``start()`` after a stop continues
+    where it stopped, after the end was reached it plays again from
+    ``start_frame``.  ``clock`` and ``wait_until`` as for
+    :class:`kinect.source.FrameSource`.
     """
+
+    live = False
 
     def __init__(self, motion: Motion, *, speed: float | None = 1.0, loop: bool = False,
                  start_frame: int = 0, clock: Callable[[], float] = time.perf_counter,
-                 name: str | None = None):
-        super().__init__(name=name or "ReplaySource", clock=clock)
+                 wait_until: WaitUntil | None = None, name: str | None = None):
+        super().__init__(name=name or "ReplaySource", clock=clock, wait_until=wait_until)
         _check_speed(speed)
         if motion.n_frames == 0:
             raise KinectError("nothing to replay: the motion has no frames")
@@ -65,16 +77,17 @@ class ReplaySource(FrameSource):
         self._loop = bool(loop)
         self._start_frame = start_frame
         self._times_s = motion.times_s
-        self._pass_s = motion.duration_s
+        # Recorded time from the start of one pass to the start of the next.
+        self._pass_s = motion.duration_s + LOOP_GAP_S
         self._play_lock = threading.Lock()
         self._speed = speed
+        # Paused until the thread runs; at speed None it is not consulted.
+        self._playback = PlaybackClock(clock, speed=speed or 1.0,
+                                       position_s=float(self._times_s[start_frame]))
         self._cursor = start_frame  # next frame to deliver
         self._position = start_frame
         self._loop_count = 0
         self._paused = False
-        self._paused_at = 0.0
-        self._anchor_clock = 0.0
-        self._anchor_t = 0.0
         # Bumped by every control change, so the thread drops a plan made before it.
         self._generation = 0
 
@@ -137,7 +150,7 @@ class ReplaySource(FrameSource):
         self._check_frame(frame_index)
         with self._play_lock:
             self._cursor = self._position = frame_index
-            self._reanchor(self._timeline_s(frame_index))
+            self._playback.seek(self._timeline_s(frame_index))
             self._generation += 1
         self._wakeup.set()
 
@@ -153,7 +166,9 @@ class ReplaySource(FrameSource):
         with self._play_lock:
             t = self._playhead_s()
             self._speed = speed
-            self._reanchor(t)
+            if speed is not None:
+                self._playback.set_speed(speed)
+            self._playback.seek(t)
             self._generation += 1
         self._wakeup.set()
 
@@ -162,7 +177,7 @@ class ReplaySource(FrameSource):
         with self._play_lock:
             if not self._paused:
                 self._paused = True
-                self._paused_at = self._clock()
+                self._playback.pause()
                 self._generation += 1
         self._wakeup.set()
 
@@ -170,7 +185,7 @@ class ReplaySource(FrameSource):
         with self._play_lock:
             if self._paused:
                 self._paused = False
-                self._anchor_clock += self._clock() - self._paused_at
+                self._playback.resume()
                 self._generation += 1
         self._wakeup.set()
 
@@ -182,11 +197,9 @@ class ReplaySource(FrameSource):
             if self._cursor >= n:
                 self._cursor = self._position = self._start_frame
                 self._loop_count = 0
-            now = self._clock()
-            if self._paused:
-                self._paused_at = now
-            self._anchor_clock = now
-            self._anchor_t = self._timeline_s(self._cursor)
+            self._playback.seek(self._timeline_s(self._cursor))
+            if not self._paused:
+                self._playback.resume()
         self._set_state(SourceState.RUNNING)
         while True:
             # Clear before checking, so a stop or control change after this
@@ -203,23 +216,18 @@ class ReplaySource(FrameSource):
                 paused = self._paused
                 i = self._cursor
                 t = self._timeline_s(i)
-                due = (None if self._speed is None
-                       else self._anchor_clock + (t - self._anchor_t) / self._speed)
+                due = None if self._speed is None else self._playback.due(t)
                 generation = self._generation
             if paused:
                 self._wait(None)
                 continue
-            if due is not None:
-                remaining = due - self._clock()
-                if remaining > _SPIN_S:
-                    self._wait(remaining - _SPIN_S)
-                    continue
+            if due is not None and self._clock() < due:
+                # Woken at the due time or by a control: plan again either way.
+                self._wait_until(due)
+                continue
             frame = self._motion.frame(i)
             if t != frame.time_s:
                 frame = dataclasses.replace(frame, time_s=t)
-            if due is not None:
-                while self._clock() < due:
-                    time.sleep(0)
             with self._play_lock:
                 if generation != self._generation:
                     continue
@@ -237,13 +245,7 @@ class ReplaySource(FrameSource):
         """Where on the recorded timeline playback is now."""
         if self._speed is None or not self.running:
             return self._timeline_s(min(self._cursor, self._motion.n_frames - 1))
-        now = self._paused_at if self._paused else self._clock()
-        return self._anchor_t + (now - self._anchor_clock) * self._speed
-
-    def _reanchor(self, t: float) -> None:
-        """Make recorded time ``t`` due now (at the pause instant if paused)."""
-        self._anchor_clock = self._paused_at if self._paused else self._clock()
-        self._anchor_t = t
+        return self._playback.position_s
 
     def _check_frame(self, frame_index: int) -> None:
         n = self._motion.n_frames
@@ -252,5 +254,6 @@ class ReplaySource(FrameSource):
 
 
 def _check_speed(speed: float | None) -> None:
-    if speed is not None and not (math.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be a positive number or None, got {speed!r}")
+    """``speed`` must be None (as fast as possible) or what the playback clock accepts."""
+    if speed is not None:
+        check_speed(speed)

@@ -2,11 +2,24 @@
 
 A :class:`FrameSource` owns one thread per run.  That thread owns whatever
 the source reads from (a device handle, a motion), produces
-:class:`convert.motion.Frame` objects and hands each one to every consumer.
-A consumer is any object with ``put(frame) -> bool`` that never blocks
-(see :mod:`kinect.buffers`): ``LatestFrame`` for the display,
-``FrameQueue`` for the recorder.  ``put`` returns False when the consumer had
-to drop the frame; the source counts it.
+:class:`convert.motion.Frame` objects and hands each one to every consumer
+(see :mod:`kinect.buffers`): ``LatestFrame`` for the display, ``FrameQueue``
+for the recorder.
+
+Who waits for whom is the source's rule, set by :attr:`FrameSource.live`:
+
+- A live source (a sensor, ``live = True``) has a deadline: the device does
+  not wait, so every frame is handed over with ``put``, which never blocks.
+  A full consumer refuses the frame (``put`` returns False) and the source
+  counts it in ``frames_dropped``: a slow disk costs counted frames, never a
+  stalled sensor thread.
+- A replay (``live = False``) has no deadline, at any speed, ``None`` (as
+  fast as possible) included: a consumer that can be full offers
+  ``put_wait``, and the source waits there until the frame is taken, so an
+  offline copy never drops.  The wait stays stoppable: ``put_wait`` gets the
+  source's stop Event and gives up once it is set (``stop()`` then returns
+  promptly), or when the consumer is closed.  A consumer that is never full
+  (``LatestFrame``) needs only ``put`` and never makes anyone wait.
 
 State machine (``status.state``)::
 
@@ -24,6 +37,11 @@ Event, sleeps on an Event so that stop is immediate, turns any exception
 into ``FAILED`` with the reason (and logs it), and is never a daemon, so a
 source that was not stopped keeps the process from exiting instead of being
 killed in the middle of a write.
+
+Time.  Due times and waits are measured on the injected ``clock``; the
+thread sleeps through ``wait_until(event, deadline)``, so a test passes a
+fake clock with its own ``wait_until`` (``tests/fakeclock.py``), steps time
+and asserts the rule, not the machine's speed.
 """
 
 from __future__ import annotations
@@ -31,6 +49,7 @@ from __future__ import annotations
 import abc
 import enum
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -41,6 +60,11 @@ from convert.skeleton import JointSet
 from kinect.errors import KinectError
 
 log = logging.getLogger(__name__)
+
+# How long before a deadline the real-time wait stops sleeping on its Event
+# and yields in a loop instead: an Event wait can overshoot by a fraction of
+# a millisecond, more on a loaded machine.
+_SPIN_S = 0.0015
 
 
 class SourceState(enum.Enum):
@@ -60,8 +84,9 @@ class SourceStatus:
     The counters cover the current (or last) run and restart at ``start()``:
 
     - ``frames_delivered``: frames handed to the consumers.
-    - ``frames_dropped``: ``put`` calls that returned False (a full consumer);
-      one frame refused by two consumers counts twice.
+    - ``frames_dropped``: ``put`` calls that returned False (a full
+      consumer of a live source); one frame refused by two consumers counts
+      twice.  A replay waits instead of dropping, so it has none.
     - ``frames_late``: frames handed over more than one nominal frame period
       (``1 / fps_nominal`` seconds of wall time, 33 ms at 30 fps) after they
       were due, i.e. after the next frame should already have been shown.
@@ -76,11 +101,39 @@ class SourceStatus:
 
 
 class FrameConsumer(Protocol):
+    """What a source hands frames to (see the module docstring for who waits).
+
+    A consumer that can be full (``FrameQueue``) also has
+    ``put_wait(frame, stop: threading.Event) -> bool``: take ``frame``,
+    waiting for room while ``stop`` is not set; False, without taking it,
+    once ``stop`` is set or the consumer is closed.  A replay uses it when
+    present; a consumer without it must never be full.
+    """
+
     def put(self, frame: Frame) -> bool:
         """Take ``frame`` without blocking; False if it had to be dropped."""
 
 
 StatusListener = Callable[[SourceStatus], None]
+WaitUntil = Callable[[threading.Event, float], None]
+"""``wait_until(event, deadline)``: return once ``event`` is set or the
+clock reads ``deadline`` or later (``math.inf``: only the event)."""
+
+
+def real_time_wait_until(clock: Callable[[], float]) -> WaitUntil:
+    """The wait for a real clock: sleeps on the Event for all but the last
+    :data:`_SPIN_S`, then yields (``sleep(0)``) until the deadline, so a
+    frame is handed over on time to within microseconds."""
+    def wait_until(event: threading.Event, deadline: float) -> None:
+        while not event.is_set():
+            remaining = deadline - clock()
+            if remaining <= 0:
+                return
+            if remaining > _SPIN_S:
+                event.wait(None if math.isinf(remaining) else remaining - _SPIN_S)
+            else:
+                time.sleep(0)
+    return wait_until
 
 
 class FrameSource(abc.ABC):
@@ -93,12 +146,21 @@ class FrameSource(abc.ABC):
     has no more frames).  Frames must be read-only: arrays with
     ``writeable=False``, copied where the underlying buffer is reused.
 
-    ``clock`` is the monotonic clock (seconds) that due times are measured in.
+    ``clock`` is the monotonic clock (seconds) that due times are measured
+    in, ``wait_until`` how the thread sleeps on it (default: real time, see
+    :func:`real_time_wait_until`); a fake clock brings its own.
     """
 
-    def __init__(self, *, name: str | None = None, clock: Callable[[], float] = time.perf_counter):
+    #: A sensor with a deadline (True) or a replay without one (False): see
+    #: the module docstring.  Also what the recorder reads :attr:`meta` as:
+    #: facts of this capture (live) or of the recording replayed.
+    live: bool = True
+
+    def __init__(self, *, name: str | None = None, clock: Callable[[], float] = time.perf_counter,
+                 wait_until: WaitUntil | None = None):
         self._name = name or type(self).__name__
         self._clock = clock
+        self._wait_until_fn = wait_until or real_time_wait_until(clock)
         self._status_lock = threading.Lock()
         self._state = SourceState.STOPPED
         self._reason = ""
@@ -106,7 +168,8 @@ class FrameSource(abc.ABC):
         self._dropped = 0
         self._late = 0
         self._late_after_s = 0.0
-        self._consumers: tuple[FrameConsumer, ...] = ()
+        # (consumer, its put, its put_wait or None), resolved once when added.
+        self._consumers: tuple[tuple[FrameConsumer, Callable, Callable | None], ...] = ()
         self._listeners: tuple[StatusListener, ...] = ()
         self._stop_event = threading.Event()
         # Set by stop() and by subclass controls (seek, pause, ...) to cut a _wait short.
@@ -195,8 +258,9 @@ class FrameSource(abc.ABC):
         self.stop()
 
     def add_consumer(self, consumer: FrameConsumer) -> None:
+        entry = (consumer, consumer.put, getattr(consumer, "put_wait", None))
         with self._status_lock:
-            self._consumers = (*self._consumers, consumer)
+            self._consumers = (*self._consumers, entry)
 
     def remove_consumer(self, consumer: FrameConsumer) -> None:
         """Stop handing frames to ``consumer`` (no-op if it is not added).
@@ -206,7 +270,7 @@ class FrameSource(abc.ABC):
         reach the consumer.
         """
         with self._status_lock:
-            self._consumers = tuple(c for c in self._consumers if c is not consumer)
+            self._consumers = tuple(c for c in self._consumers if c[0] is not consumer)
 
     def add_status_listener(self, callback: StatusListener) -> None:
         """Call ``callback(status)`` from the source thread on every state change.
@@ -232,7 +296,11 @@ class FrameSource(abc.ABC):
     def _wait(self, timeout: float | None) -> None:
         """Sleep up to ``timeout`` seconds (None: until woken); returns early on
         stop() or a control change, after which the caller re-plans."""
-        self._wakeup.wait(timeout)
+        self._wait_until(math.inf if timeout is None else self._clock() + timeout)
+
+    def _wait_until(self, deadline: float) -> None:
+        """Sleep until :attr:`_clock` reads ``deadline``, or less as :meth:`_wait`."""
+        self._wait_until_fn(self._wakeup, deadline)
 
     def _set_state(self, state: SourceState, reason: str = "") -> None:
         with self._status_lock:
@@ -244,16 +312,22 @@ class FrameSource(abc.ABC):
         self._notify(status)
 
     def _deliver(self, frame: Frame, due: float | None = None) -> None:
-        """Hand ``frame`` to every consumer; ``due`` is when it should have been
-        handed over (on :attr:`_clock`), to count it late.
+        """Hand ``frame`` to every consumer, by this source's rule (:attr:`live`);
+        ``due`` is when it should have been handed over (on :attr:`_clock`), to
+        count it late.
 
         A consumer that raises makes the run fail: the KinectError names it.
         """
         late = due is not None and self._clock() - due > self._late_after_s
         dropped = 0
-        for consumer in self._consumers:
+        stop = None if self.live else self._stop_event
+        for consumer, put, put_wait in self._consumers:
             try:
-                accepted = consumer.put(frame)
+                if stop is not None and put_wait is not None:
+                    # Refused only when stopping or closed: not a drop.
+                    put_wait(frame, stop)
+                    continue
+                accepted = put(frame)
             except Exception as exc:
                 raise KinectError(f"consumer {consumer!r} failed: {type(exc).__name__}: {exc}",
                                   where=f"frame {frame.index}") from exc

@@ -1,4 +1,4 @@
-"""LatestFrame and FrameQueue: never block the producer, count what they lose."""
+"""LatestFrame and FrameQueue: put never blocks and counts what it loses; put_wait waits for room."""
 
 from __future__ import annotations
 
@@ -73,14 +73,51 @@ def test_frame_queue_is_fifo():
 def test_frame_queue_full_drops_and_counts_without_blocking():
     q = FrameQueue(2)
     f = frames(5)
-    start = time.perf_counter()
+    # Nobody reads: a put that waited for room would never return.
     accepted = [q.put(x) for x in f]
-    assert time.perf_counter() - start < 0.05
     assert accepted == [True, True, False, False, False]
     assert q.dropped == 3
     assert q.drain() == f[:2]
     assert len(q) == 0
     assert q.put(f[4])
+
+
+def test_put_wait_waits_for_room_and_never_drops():
+    q = FrameQueue(2)
+    f = frames(5)
+    stop = threading.Event()
+    done = []
+
+    def writer():
+        for x in f:
+            done.append(q.put_wait(x, stop))
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    received = []
+    while len(received) < 5:
+        frame = q.get(timeout=5.0)
+        assert frame is not None, "the writer did not go on once there was room"
+        received.append(frame)
+    thread.join(5.0)
+    assert received == f and done == [True] * 5
+    assert q.dropped == 0
+
+
+@pytest.mark.parametrize("release", ["stop", "close"])
+def test_put_wait_on_a_full_queue_gives_up_on_stop_or_close(release):
+    q = FrameQueue(1)
+    f = frames(2)
+    stop = threading.Event()
+    assert q.put_wait(f[0], stop)
+    result = []
+    thread = threading.Thread(target=lambda: result.append(q.put_wait(f[1], stop)))
+    thread.start()
+    stop.set() if release == "stop" else q.close()
+    thread.join(10.0)
+    assert not thread.is_alive() and result == [False]
+    assert q.dropped == 0
+    assert q.drain() == [f[0]]
 
 
 def test_frame_queue_get_times_out_with_none():

@@ -16,6 +16,7 @@ import pytest
 from app.cli import main
 from convert.motion import Motion
 from convert.skeleton import KINECT_V1
+from kinect.replay import LOOP_GAP_S
 from kinect.take import open_take, write_take
 
 REPO = Path(__file__).resolve().parents[1]
@@ -139,14 +140,20 @@ def test_record_from_a_take_at_max_speed(tmp_path):
         np.testing.assert_allclose(recorded.times_s, motion.times_s)
 
 
-def test_record_seconds_loops_a_short_source(tmp_path):
+def test_record_seconds_loops_a_short_source_with_a_gap_at_the_seam(tmp_path):
     src, out = tmp_path / "src.ktake", tmp_path / "out.ktake"
     _small_take(src, frames=30)
     run_cli("record", "--source", str(src), "--speed", "max", "--seconds", "2.5", "-o", str(out),
             check_rc=0)
+    # One pass (1 s), the loop gap (1 s), half a second of the next pass.
     with open_take(out) as take:
-        assert take.frames == 75
-        assert np.all(np.diff(take.motion.times_s) > 0)
+        assert take.frames == 30 + 15
+        steps = np.diff(take.motion.times_s)
+        assert np.all(steps > 0)
+        np.testing.assert_allclose(steps[29], 1 / 30 + LOOP_GAP_S)
+    _, info, _ = run_cli("info", str(out), "--json", check_rc=0)
+    gaps = json.loads(info)["gaps"]
+    assert gaps["count"] == 1 and gaps["longest_s"] > 0.5  # never interpolated across
 
 
 def test_record_never_overwrites(tmp_path):

@@ -1,10 +1,11 @@
-"""ReplaySource timing and control, and the FrameSource thread contract.
+"""ReplaySource timing and control, who waits for whom, and the FrameSource thread contract.
 
-Delivery times are read with perf_counter inside the consumer, i.e. on the
-source thread, so the test thread being descheduled does not count.  The
-schedule's start is estimated as the earliest ``delivered_n - t_n / speed``:
-no frame is delivered before it is due, so that is the source's anchor to
-within microseconds, and one late first frame does not shift every error.
+Timing is tested on a fake clock (:mod:`tests.fakeclock`): the test moves
+time, the source thread sleeps on it, and every assertion is about the rule
+(frame n goes at the first clock reading at or after its due time), so a
+loaded machine makes these tests slower, never wrong.  One real-time test
+checks generous bounds only; precise real-time figures are printed by
+``benchmarks/bench_replay.py``.
 """
 
 from __future__ import annotations
@@ -20,11 +21,11 @@ from convert.motion import Motion
 from convert.skeleton import JointSet
 from kinect.buffers import FrameQueue, LatestFrame
 from kinect.errors import KinectError
-from kinect.replay import ReplaySource
+from kinect.replay import LOOP_GAP_S, ReplaySource
 from kinect.source import FrameSource, SourceState
+from tests.fakeclock import FakeClock
 
 ONE_JOINT = JointSet.custom("one_joint", ["Root"], [-1])
-TOLERANCE_S = 0.005
 FPS = 30.0
 
 
@@ -36,22 +37,22 @@ def make_motion(n_frames: int, times_s=None) -> Motion:
 
 
 class Recorder:
-    """A consumer noting when (perf_counter, on the source thread) each frame came.
+    """A consumer noting when (on ``clock``, on the source thread) each frame came.
 
     With ``keep_frames=False`` it keeps only indices and times, so that a long
-    replay does not grow the heap and trigger slow full garbage collections
-    on the source thread.
+    replay does not grow the heap.
     """
 
-    def __init__(self, keep_frames: bool = True):
+    def __init__(self, keep_frames: bool = True, clock=time.perf_counter):
         self.at: list[float] = []
         self.frames = []
         self.indices: list[int] = []
         self.keep_frames = keep_frames
+        self.clock = clock
         self.arrived = threading.Condition()
 
     def put(self, frame) -> bool:
-        now = time.perf_counter()
+        now = self.clock()
         with self.arrived:
             self.at.append(now)
             self.indices.append(frame.index)
@@ -60,7 +61,7 @@ class Recorder:
             self.arrived.notify_all()
         return True
 
-    def wait_for(self, count: int, timeout: float = 5.0) -> None:
+    def wait_for(self, count: int, timeout: float = 20.0) -> None:
         with self.arrived:
             assert self.arrived.wait_for(lambda: len(self.indices) >= count, timeout), \
                 f"only {len(self.indices)} of {count} frames arrived"
@@ -70,14 +71,14 @@ class Recorder:
         return np.array([f.time_s for f in self.frames])
 
 
-def wait_for_state(source: FrameSource, state: SourceState, timeout: float) -> None:
+def wait_for_state(source: FrameSource, state: SourceState, timeout: float = 20.0) -> None:
     deadline = time.perf_counter() + timeout
     while source.status.state is not state:
         assert time.perf_counter() < deadline, f"state {source.status} after {timeout} s"
         time.sleep(0.005)
 
 
-def play_to_end(motion: Motion, timeout: float, keep_frames: bool = True,
+def play_to_end(motion: Motion, timeout: float = 20.0, keep_frames: bool = True,
                 **kwargs) -> tuple[ReplaySource, Recorder]:
     source = ReplaySource(motion, **kwargs)
     recorder = Recorder(keep_frames)
@@ -88,128 +89,127 @@ def play_to_end(motion: Motion, timeout: float, keep_frames: bool = True,
     return source, recorder
 
 
-def schedule_errors_s(recorder: Recorder, motion: Motion, speed: float) -> np.ndarray:
-    """Delivery time minus due time, per frame, in seconds."""
-    offsets_s = (motion.times_s - motion.times_s[0]) / speed
-    delivered_s = np.array(recorder.at)
-    start = np.min(delivered_s - offsets_s)
-    return delivered_s - (start + offsets_s)
+def on_fake_clock(motion: Motion, keep_frames: bool = True, **kwargs):
+    """A replay on a fake clock, started; frame 0 is due at once, so it has
+    been handed over and the source sleeps towards frame 1 when this returns.
+
+    Returns (clock, source, recorder, start): ``start`` is the clock reading
+    the schedule is anchored to (frame 0's delivery).
+    """
+    clock = FakeClock()
+    source = ReplaySource(motion, clock=clock, wait_until=clock.wait_until, **kwargs)
+    recorder = Recorder(keep_frames, clock=clock)
+    source.add_consumer(recorder)
+    start = clock()
+    source.start()
+    clock.wait_idle()
+    return clock, source, recorder, start
 
 
-# -- timing --------------------------------------------------------------------------
+def due_s(motion: Motion, start: float, speed: float = 1.0) -> np.ndarray:
+    """When each frame of one pass is due, on the clock, for a schedule anchored at ``start``."""
+    return start + (motion.times_s - motion.times_s[0]) / speed
 
 
-def test_ten_minute_take_at_speed_100_is_on_schedule_without_drift():
+# -- timing, on a fake clock -------------------------------------------------------------
+
+
+def test_ten_minute_take_goes_on_schedule_without_drift_however_the_clock_is_read():
     motion = make_motion(18_000)  # 10 minutes at 30 fps
-    source, recorder = play_to_end(motion, timeout=30.0, keep_frames=False, speed=100.0)
+    speed = 100.0
+    clock, source, recorder, start = on_fake_clock(motion, keep_frames=False, speed=speed)
+    due = due_s(motion, start, speed)
+    # The clock is read at irregular moments, up to three frames apart, and
+    # now and then after a 50 ms stall (150 frames due at once: caught up).
+    rng = np.random.default_rng(7)
+    readings = [start]
+    while clock() < due[-1]:
+        dt = 0.05 if rng.random() < 0.002 else rng.uniform(0, 3 / FPS / speed)
+        clock.advance(dt)
+        readings.append(clock())
+        clock.wait_idle() if clock() < due[-1] else wait_for_state(source, SourceState.FINISHED)
+    source.stop()
     assert recorder.indices == list(range(18_000))
+    at = np.array(recorder.at)
+    readings = np.array(readings)
+    # Never early, and handed over at the first reading at or after the due
+    # time: an accumulating schedule would drift off that along the take.
+    assert np.all(at >= due)
+    np.testing.assert_array_equal(at, readings[np.searchsorted(readings, due)])
     status = source.status
     assert (status.frames_delivered, status.frames_dropped) == (18_000, 0)
-    errors_s = schedule_errors_s(recorder, motion, 100.0)
-    # Drift would make the error grow along the take: the typical error at
-    # the end is that of the start.
-    assert abs(np.median(errors_s[-1800:])) < 0.001
-    assert abs(np.median(errors_s[:1800])) < 0.001
-    # Not "every frame": at 3000 frames/s the thread never sleeps, and this
-    # shared 2-vCPU VM takes the CPU away (host steal time, or another
-    # thread's long GIL hold in a busy test process) for 5-15 ms a few times a
-    # minute; the ~15-45 frames due then are late by the stall, and the source
-    # catches up.  So stalls are checked, not frames: each run of late frames
-    # is caught up within 50 ms (150 frames at this speed), and they add up to
-    # a small part of the take.  Drift or a systematic oversleep would make
-    # most frames late.
-    late = np.abs(errors_s) > TOLERANCE_S
-    edges = np.diff(np.concatenate([[0], late.astype(np.int8), [0]]))
-    runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
-    assert runs.max(initial=0) <= 150, f"a stall of {runs.max()} late frames was not caught up"
-    assert late.mean() <= 0.05, f"{late.sum()} frames off by more than 5 ms"
-    assert np.abs(errors_s).max() < 0.05
-
-
-def test_real_time_replay_is_on_schedule():
-    motion = make_motion(60)
-    _, recorder = play_to_end(motion, timeout=5.0)
-    assert recorder.indices == list(range(60))
-    assert np.abs(schedule_errors_s(recorder, motion, 1.0)).max() <= TOLERANCE_S
+    # Late means more than one nominal frame period (33 ms) after the due time.
+    assert status.frames_late == np.count_nonzero(at - due > 1 / FPS) > 0
 
 
 def test_a_gap_in_the_timestamps_is_a_pause_in_delivery():
     times_s = np.arange(20) / FPS
     times_s[10:] += 2.0
     motion = make_motion(20, times_s)
-    _, recorder = play_to_end(motion, timeout=6.0)
-    assert recorder.at[10] - recorder.at[9] == pytest.approx(2.0 + 1 / FPS, abs=TOLERANCE_S)
-    assert np.abs(schedule_errors_s(recorder, motion, 1.0)).max() <= TOLERANCE_S
-
-
-def test_speed_none_is_fast_and_lossless():
-    motion = make_motion(18_000)
-    queue = FrameQueue(18_000)
-    source = ReplaySource(motion, speed=None)
-    recorder = Recorder()
-    source.add_consumer(queue)
-    source.add_consumer(recorder)
-    start = time.perf_counter()
-    source.start()
-    wait_for_state(source, SourceState.FINISHED, timeout=10.0)
-    elapsed = time.perf_counter() - start
+    clock, source, recorder, start = on_fake_clock(motion)
+    for _ in range(18):
+        clock.skip_to_next()
+    clock.advance_to(clock.wait_idle())  # the last frame's due time: then the end
+    wait_for_state(source, SourceState.FINISHED)
     source.stop()
-    assert elapsed < 5.0  # 10 minutes of recording
-    assert [f.index for f in queue.drain()] == recorder.indices == list(range(18_000))
-    assert queue.dropped == 0
-    assert source.status.frames_dropped == 0
-    assert source.status.frames_late == 0
+    assert recorder.indices == list(range(20))
+    np.testing.assert_allclose(recorder.at, due_s(motion, start), rtol=0, atol=1e-9)
+    assert recorder.at[10] - recorder.at[9] == pytest.approx(2.0 + 1 / FPS, abs=1e-9)
+    # The source slept towards each due time, the gap in one wait.
+    np.testing.assert_allclose(clock.deadlines[:19], due_s(motion, start)[1:], rtol=0, atol=1e-9)
 
 
-def test_a_full_consumer_drops_and_the_source_counts_it():
-    queue = FrameQueue(10)
-    source = ReplaySource(make_motion(50), speed=None)
-    source.add_consumer(queue)
-    source.start()
-    wait_for_state(source, SourceState.FINISHED, timeout=5.0)
-    source.stop()
-    assert queue.dropped == source.status.frames_dropped == 40
-    assert source.status.frames_delivered == 50
-
-
-# -- looping, seeking, pausing, speed ---------------------------------------------------
-
-
-def test_loop_wraps_with_one_frame_period_and_monotonic_times():
+def test_loop_seam_is_a_gap_of_loop_gap_s_in_time_and_in_the_schedule():
     motion = make_motion(10)
-    source = ReplaySource(motion, speed=10.0, loop=True)
-    recorder = Recorder()
-    source.add_consumer(recorder)
-    with source:
-        recorder.wait_for(35)
-        assert source.status.state is SourceState.RUNNING
+    clock, source, recorder, start = on_fake_clock(motion, loop=True)
+    for _ in range(24):
+        clock.skip_to_next()
+    source.stop()
     assert source.status.state is SourceState.STOPPED
-    assert recorder.indices[:35] == list(range(10)) * 3 + list(range(5))
-    times_s = recorder.times_s
-    assert np.all(np.diff(times_s) > 0)
-    np.testing.assert_allclose(np.diff(times_s), 1 / FPS)
-    assert recorder.frames[10].time_s == pytest.approx(motion.duration_s)
-    assert recorder.at[10] - recorder.at[9] == pytest.approx(1 / FPS / 10, abs=TOLERANCE_S)
-    assert source.loop_count >= 3
+    assert recorder.indices[:25] == list(range(10)) * 2 + list(range(5))
+    times_s = recorder.times_s[:25]
+    steps = np.diff(times_s)
+    seams = [9, 19]
+    np.testing.assert_allclose(np.delete(steps, seams), 1 / FPS)
+    np.testing.assert_allclose(steps[seams], 1 / FPS + LOOP_GAP_S)
+    assert LOOP_GAP_S > 0.5  # longer than the converter's max_gap_s: never interpolated across
+    # The first frame of the next pass comes LOOP_GAP_S after the end of this one.
+    assert times_s[10] == pytest.approx(motion.times_s[0] + motion.duration_s + LOOP_GAP_S)
+    # The display pauses as long: delivery follows the same timeline.
+    np.testing.assert_allclose(np.array(recorder.at[:25]) - start, times_s - times_s[0],
+                               rtol=0, atol=1e-9)
+    assert source.loop_count == 2
+
+
+def test_loop_at_speed_none_marks_the_seam_in_time_too():
+    motion = make_motion(10)
+    source = ReplaySource(motion, speed=None, loop=True)
+    queue = FrameQueue(25)
+    source.add_consumer(queue)
+    with source:
+        while len(queue) < 25:
+            time.sleep(0.005)
+    times_s = np.array([f.time_s for f in queue.drain()])
+    steps = np.diff(times_s)
+    np.testing.assert_allclose(steps[[9, 19]], 1 / FPS + LOOP_GAP_S)
+    np.testing.assert_allclose(np.delete(steps, [9, 19]), 1 / FPS)
 
 
 def test_seek_delivers_the_target_at_once_and_continues_on_schedule():
-    motion = make_motion(300)
-    source = ReplaySource(motion)
-    recorder = Recorder()
-    source.add_consumer(recorder)
-    with source:
-        recorder.wait_for(3)
-        source.seek(200)
-        asked = time.perf_counter()
-        first_after = len(recorder.frames)
-        recorder.wait_for(first_after + 3)
-    indices = recorder.indices
-    k = indices.index(200)
-    assert k <= first_after + 1  # at most one frame was already on its way
-    assert indices[k:k + 3] == [200, 201, 202]
-    assert recorder.at[k] - asked < 0.05
-    assert recorder.at[k + 1] - recorder.at[k] == pytest.approx(1 / FPS, abs=TOLERANCE_S)
+    clock, source, recorder, _ = on_fake_clock(make_motion(300))
+    clock.skip_to_next()
+    clock.skip_to_next()
+    asked = clock()
+    source.seek(200)
+    clock.wait_idle()
+    assert recorder.indices == [0, 1, 2, 200]
+    assert recorder.at[-1] == asked
+    clock.skip_to_next()
+    clock.skip_to_next()
+    source.stop()
+    assert recorder.indices[3:] == [200, 201, 202]
+    np.testing.assert_allclose(recorder.at[3:], asked + np.arange(3) / FPS, rtol=0, atol=1e-9)
+    assert source.position == 202
 
 
 def test_seek_time_picks_the_frame_at_or_before_the_offset():
@@ -224,97 +224,225 @@ def test_seek_time_picks_the_frame_at_or_before_the_offset():
         source.seek(300)
 
 
-def test_pause_holds_delivery_and_resume_continues_in_order():
-    source = ReplaySource(make_motion(300))
-    recorder = Recorder()
-    source.add_consumer(recorder)
-    with source:
-        recorder.wait_for(3)
-        source.pause()
-        held = len(recorder.frames)
-        time.sleep(0.3)
-        assert len(recorder.frames) <= held + 1  # one may have been on its way
-        assert source.paused
-        held = len(recorder.frames)
-        source.resume()
-        recorder.wait_for(held + 3)
-    assert recorder.indices == list(range(len(recorder.frames)))
-    assert recorder.at[held + 2] - recorder.at[held + 1] == pytest.approx(1 / FPS, abs=TOLERANCE_S)
+def test_pause_holds_delivery_and_resume_keeps_the_time_already_waited():
+    clock, source, recorder, start = on_fake_clock(make_motion(300))
+    clock.skip_to_next()
+    clock.skip_to_next()  # frame 2 went at start + 2/FPS
+    clock.advance(0.4 / FPS)
+    clock.wait_idle()
+    source.pause()
+    assert clock.wait_idle() == float("inf")  # asleep until resumed
+    clock.advance(10.0)
+    assert clock.wait_idle() == float("inf")
+    assert recorder.indices == [0, 1, 2] and source.paused
+    resumed = clock()
+    source.resume()
+    # 0.6 of a frame period was still to wait for frame 3 when paused.
+    assert clock.wait_idle() == pytest.approx(resumed + 0.6 / FPS, abs=1e-9)
+    clock.skip_to_next()
+    clock.skip_to_next()
+    source.stop()
+    assert recorder.indices == [0, 1, 2, 3, 4]
+    np.testing.assert_allclose(recorder.at[3:], resumed + np.array([0.6, 1.6]) / FPS,
+                               rtol=0, atol=1e-9)
 
 
 def test_set_speed_changes_the_rate_without_skipping():
-    source = ReplaySource(make_motion(3000))
-    recorder = Recorder()
-    source.add_consumer(recorder)
-    with source:
-        recorder.wait_for(3)
-        source.set_speed(10.0)
-        changed = len(recorder.frames)
-        recorder.wait_for(changed + 20)
-    assert recorder.indices == list(range(len(recorder.frames)))
-    at = np.array(recorder.at[changed + 2:changed + 20])
-    np.testing.assert_allclose(np.diff(at), 1 / FPS / 10, atol=TOLERANCE_S)
+    clock, source, recorder, _ = on_fake_clock(make_motion(3000))
+    clock.skip_to_next()
+    clock.advance(0.5 / FPS)  # half way to frame 2
+    clock.wait_idle()
+    changed = clock()
+    source.set_speed(10.0)
+    # The half period left of recorded time takes a tenth as long.
+    assert clock.wait_idle() == pytest.approx(changed + 0.05 / FPS, abs=1e-9)
+    for _ in range(20):
+        clock.skip_to_next()
+    source.stop()
+    assert recorder.indices == list(range(22))
+    np.testing.assert_allclose(recorder.at[2:], changed + (0.5 + np.arange(20)) / FPS / 10,
+                               rtol=0, atol=1e-9)
     assert source.speed == 10.0
     with pytest.raises(ValueError, match="speed"):
         source.set_speed(0)
 
 
-def test_set_speed_none_delivers_the_rest_at_once():
-    source = ReplaySource(make_motion(3000))
-    recorder = Recorder()
-    source.add_consumer(recorder)
-    source.start()
-    recorder.wait_for(3)
+def test_set_speed_none_delivers_the_rest_without_waiting_for_the_clock():
+    clock, source, recorder, _ = on_fake_clock(make_motion(3000))
+    clock.skip_to_next()
     source.set_speed(None)
-    wait_for_state(source, SourceState.FINISHED, timeout=5.0)
+    wait_for_state(source, SourceState.FINISHED)
     source.stop()
     assert recorder.indices == list(range(3000))
+    assert source.status.frames_late == 0
 
 
 def test_start_paused_holds_at_start_frame_until_resumed():
-    source = ReplaySource(make_motion(300), start_frame=100)
-    recorder = Recorder()
+    clock = FakeClock()
+    source = ReplaySource(make_motion(300), start_frame=100, clock=clock,
+                          wait_until=clock.wait_until)
+    recorder = Recorder(clock=clock)
     source.add_consumer(recorder)
     source.pause()
     with source:
-        time.sleep(0.1)
+        assert clock.wait_idle() == float("inf")
+        clock.advance(5.0)
+        assert clock.wait_idle() == float("inf")
         assert not recorder.frames
+        resumed = clock()
         source.resume()
-        recorder.wait_for(2)
-    assert recorder.indices[:2] == [100, 101]
+        clock.skip_to_next()
+    assert recorder.indices == [100, 101]
+    np.testing.assert_allclose(recorder.at, [resumed, resumed + 1 / FPS], rtol=0, atol=1e-9)
 
 
 def test_start_after_the_end_plays_again_from_start_frame():
     motion = make_motion(10)
-    source, recorder = play_to_end(motion, timeout=5.0, speed=None, start_frame=7)
+    source, recorder = play_to_end(motion, speed=None, start_frame=7)
     assert recorder.indices == [7, 8, 9]
     assert source.position == 9
     source.start()
-    wait_for_state(source, SourceState.FINISHED, timeout=5.0)
+    wait_for_state(source, SourceState.FINISHED)
     source.stop()
     assert recorder.indices == [7, 8, 9, 7, 8, 9]
+
+
+# -- on the real clock: generous bounds only ---------------------------------------------------
+
+
+def test_real_time_replay_is_never_early_and_keeps_pace():
+    motion = make_motion(30)
+    before = time.perf_counter()
+    _, recorder = play_to_end(motion)
+    assert recorder.indices == list(range(30))
+    at = np.array(recorder.at)
+    # Nothing goes before its due time, on any machine; a loaded one may be late.
+    assert np.all(at >= due_s(motion, before) - 1e-6)
+    assert at[-1] - before < motion.times_s[-1] + 2.0
+
+
+# -- who waits for whom ----------------------------------------------------------------------
+
+
+class SlowReader(threading.Thread):
+    """Reads ``queue`` only while it is full (or the source is done), so every put finds it full."""
+
+    def __init__(self, queue: FrameQueue, source: FrameSource):
+        super().__init__(name="slow reader")
+        self.queue, self.source, self.frames = queue, source, []
+
+    def run(self):
+        while True:
+            while len(self.queue) < self.queue.maxsize and self.source.running:
+                time.sleep(0.0005)
+            frame = self.queue.get(timeout=0.05)
+            if frame is None and not self.source.running and not len(self.queue):
+                return
+            if frame is not None:
+                self.frames.append(frame)
+
+
+class Burst(FrameSource):
+    """A live-like source: hands the frames of ``motion`` (one joint) over back
+    to back, as a sensor would; ``meta`` is what it says about the capture."""
+
+    def __init__(self, motion: Motion, meta: dict | None = None):
+        super().__init__(name="burst")
+        self.motion = motion
+        self._meta = dict(meta or {"sensor": "fake"})
+
+    joint_set = property(lambda self: ONE_JOINT)
+    meta = property(lambda self: dict(self._meta))
+    max_bodies = property(lambda self: 1)
+    fps_nominal = property(lambda self: FPS)
+
+    def _run(self):
+        self._set_state(SourceState.RUNNING)
+        for i in range(self.motion.n_frames):
+            self._deliver(self.motion.frame(i))
+
+
+def test_a_replay_waits_for_a_slow_consumer_and_delivers_every_frame():
+    source = ReplaySource(make_motion(200), speed=None)
+    queue = FrameQueue(5)
+    source.add_consumer(queue)
+    reader = SlowReader(queue, source)
+    source.start()
+    reader.start()
+    wait_for_state(source, SourceState.FINISHED)
+    source.stop()
+    reader.join(20.0)
+    assert [f.index for f in reader.frames] == list(range(200))
+    assert queue.dropped == source.status.frames_dropped == 0
+    assert source.status.frames_delivered == 200
+
+
+def test_a_live_source_drops_into_a_full_consumer_and_counts_it():
+    source = Burst(make_motion(200))
+    queue = FrameQueue(5)
+    source.add_consumer(queue)
+    source.start()
+    wait_for_state(source, SourceState.FINISHED)  # nobody read: the sensor did not wait
+    source.stop()
+    assert [f.index for f in queue.drain()] == list(range(5))
+    assert queue.dropped == source.status.frames_dropped == 195
+    assert source.status.frames_delivered == 200
+
+
+def test_a_replay_never_waits_for_the_display():
+    latest = LatestFrame()
+    source = ReplaySource(make_motion(50), speed=None)
+    source.add_consumer(latest)
+    source.start()
+    wait_for_state(source, SourceState.FINISHED)
+    source.stop()
+    assert latest.get()[1] == 50 and latest.overwritten == 49
+    assert source.status.frames_dropped == 0
+
+
+def test_speed_none_is_lossless_into_a_queue_with_room():
+    motion = make_motion(18_000)
+    queue = FrameQueue(18_000)
+    source = ReplaySource(motion, speed=None)
+    recorder = Recorder()
+    source.add_consumer(queue)
+    source.add_consumer(recorder)
+    source.start()
+    wait_for_state(source, SourceState.FINISHED)
+    source.stop()
+    assert [f.index for f in queue.drain()] == recorder.indices == list(range(18_000))
+    assert queue.dropped == 0
+    assert source.status.frames_dropped == 0
+    assert source.status.frames_late == 0
 
 
 # -- stopping and the thread contract ------------------------------------------------------
 
 
-@pytest.mark.parametrize("gap_s, paused", [(0.0, False), (60.0, False), (0.0, True)],
-                         ids=["playing", "sleeping-in-a-gap", "paused"])
-def test_stop_returns_within_200_ms(gap_s, paused):
+@pytest.mark.parametrize("case", ["playing", "sleeping-in-a-gap", "paused", "waiting-for-room"])
+def test_stop_ends_any_wait(case):
+    """stop() interrupts every wait: a 60 s gap, a pause, a full consumer
+    nobody reads; waiting those out would take far longer than the timeout."""
     times_s = np.arange(600) / FPS
-    times_s[5:] += gap_s
-    source = ReplaySource(make_motion(600, times_s))
+    if case == "sleeping-in-a-gap":
+        times_s[5:] += 60.0
+    source = ReplaySource(make_motion(600, times_s), speed=None if case == "waiting-for-room" else 1)
     recorder = Recorder()
     source.add_consumer(recorder)
+    queue = FrameQueue(5)
+    if case == "waiting-for-room":
+        source.add_consumer(queue)
     source.start()
-    recorder.wait_for(5)
-    if paused:
+    # With a queue of 5, the sixth frame reaches the recorder, then waits for room.
+    recorder.wait_for(6 if case == "waiting-for-room" else 5)
+    if case == "paused":
         source.pause()
-    start = time.perf_counter()
-    assert source.stop(timeout=1.0)
-    assert time.perf_counter() - start < 0.2
+    assert source.stop(timeout=10.0)
     assert not source.running
     assert source.status.state is SourceState.STOPPED
+    assert source.status.frames_dropped == 0
+    if case == "waiting-for-room":
+        assert len(recorder.frames) == 6 and len(queue) == 5  # no seventh: it waited
 
 
 def test_frames_are_read_only_views_with_the_motion_index_and_time():
