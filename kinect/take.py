@@ -23,8 +23,11 @@ the records carry: ``orientations_abs``, ``orientations_hier``,
 ``floor_planes``), ``gravity`` ([x, y, z] in g, or null), ``fps_nominal``,
 ``frame_values`` (names of the per-frame float64 extras), ``record_size`` and
 ``layout`` (the record's numpy dtype descr, so that a reader can check it
-agrees) and ``meta`` (sensor, title, dancer, notes, start_time in ISO 8601,
-anything JSON-able).
+agrees) and ``meta`` (sensor, title, dancer, dance, notes, ``start_time``
+in ISO 8601 with the UTC offset, ``body_names`` (a name per body slot, ""
+for unnamed), ``recorded_from`` (what a replayed recording said about
+itself), anything JSON-able).  :func:`update_meta` rewrites the header of
+a finished take and leaves its records byte for byte as they were.
 
 A record, for B = max_bodies, J = joints and V = frame values, with every
 field at an offset that is a multiple of its size (the record size is a
@@ -53,7 +56,6 @@ torn tail and is an error.  The checksums of the other records are checked by
 
 from __future__ import annotations
 
-import errno
 import json
 import math
 import mmap
@@ -62,14 +64,21 @@ import os
 import struct
 import time
 import zlib
-from datetime import datetime, timezone
+from datetime import datetime
+from typing import Callable
 
 import numpy as np
 
 from convert.errors import ConvertError
+from convert.fileio import atomic_write, fsync_directory
 from convert.motion import Frame, Motion
 from convert.skeleton import JointSet
 from kinect.errors import KinectError
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: a take being written cannot be told apart
+    fcntl = None
 
 TAKE_SUFFIX = ".ktake"  # what dancecap names its takes; the content, not the name, identifies one
 MAGIC = b"KTAKE\r\n\x1a"
@@ -89,6 +98,13 @@ _MAX_HEADER_JSON = 16 * 2**20
 # for two Kinect v1 bodies), bounding memory for any length of motion.
 _WRITE_CHUNK = 4096
 _OPTIONAL_ARRAYS = ("orientations_abs", "orientations_hier", "floor_planes")
+# update_meta copies the records in pieces of this size (bounded memory).
+_COPY_CHUNK = 1 << 20
+
+
+def wall_time_iso() -> str:
+    """Now as local wall time, ISO 8601 with the UTC offset (``2026-12-15T09:30:12.345+01:00``)."""
+    return datetime.now().astimezone().isoformat(timespec="milliseconds")
 
 
 def record_dtype(n_joints: int, max_bodies: int, *, orientations_abs: bool = False,
@@ -120,6 +136,28 @@ def _layout_json(dtype: np.dtype) -> list:
     return json.loads(json.dumps(dtype.descr))
 
 
+def _check_meta(meta: dict, max_bodies: int, path: str) -> None:
+    """KinectError unless the meta keys the take format defines are well formed."""
+    names = meta.get("body_names")
+    if names is not None and not (isinstance(names, list) and len(names) <= max_bodies
+                                  and all(isinstance(n, str) for n in names)):
+        raise KinectError(f"body_names must be a list of at most {max_bodies} strings "
+                          f"(one per body slot), got {names!r:.80}", path=path)
+
+
+def _encode_header(header: dict, path: str) -> bytes:
+    """The file's first ``data_offset`` bytes: prefix, JSON header, CRC, zero padding."""
+    try:
+        text = json.dumps(header, ensure_ascii=False, allow_nan=False).encode("utf-8")
+    except (TypeError, ValueError) as exc:
+        raise KinectError(f"metadata is not JSON-able: {exc}", path=path) from None
+    if len(text) > _MAX_HEADER_JSON:
+        raise KinectError(f"metadata is too large ({len(text)} bytes of JSON)", path=path)
+    head = _PREFIX.pack(MAGIC, VERSION, len(text)) + text
+    head += _CRC.pack(zlib.crc32(head))
+    return head + bytes(-len(head) % HEADER_ALIGN)
+
+
 class TakeWriter:
     """Records frames into a new ``.ktake`` file.
 
@@ -128,22 +166,28 @@ class TakeWriter:
     ``max_bodies`` body slots of ``len(joint_set)`` joints; the optional arrays
     named True here are stored, and ``frame_values`` names per-frame float64
     extras (a dataset's action id, say).  ``gravity`` is (3,) in g.  ``meta``
-    is any JSON-able dict; its ``start_time`` defaults to now (ISO 8601, UTC),
-    ``None`` meaning unknown.
+    is any JSON-able dict; its ``start_time`` defaults to now (local wall
+    time with the UTC offset, :func:`wall_time_iso`), ``None`` meaning
+    unknown; ``body_names``, if given, is a list of at most ``max_bodies``
+    strings.
 
     Every append goes straight to the OS, so a killed process loses nothing
-    appended.  The file is fsynced when a second has passed since the last
-    sync, checked on every append; a capture loop that may stall calls
-    :meth:`sync_if_due` while idle.  Use from one thread; use as a context
-    manager, or call :meth:`close`.
+    appended.  The file is fsynced when :data:`SYNC_INTERVAL_S` has passed on
+    ``clock`` (monotonic seconds) since the last sync, checked on every
+    append; a capture loop that may stall calls :meth:`sync_if_due` while
+    idle.  While open, the file holds an advisory lock, so that
+    :func:`update_meta` refuses a take being written.  Use from one thread;
+    use as a context manager, or call :meth:`close`.
     """
 
     def __init__(self, path: str | os.PathLike, joint_set: JointSet, *, max_bodies: int = 2,
                  fps_nominal: float = 30.0, meta: dict | None = None,
                  orientations_abs: bool = False, orientations_hier: bool = False,
-                 floor_planes: bool = False, gravity=None, frame_values=()):
+                 floor_planes: bool = False, gravity=None, frame_values=(),
+                 clock: Callable[[], float] = time.monotonic):
         self.path = os.fspath(path)
         self.joint_set = joint_set
+        self._clock = clock
         if (isinstance(max_bodies, bool) or not isinstance(max_bodies, numbers.Integral)
                 or not 1 <= max_bodies <= MAX_BODIES):
             raise KinectError(f"max_bodies must be 1..{MAX_BODIES}, got {max_bodies!r}",
@@ -168,7 +212,8 @@ class TakeWriter:
         self.dtype = record_dtype(len(joint_set), max_bodies, n_values=len(self.value_names),
                                   **self.arrays)
         meta = dict(meta or {})
-        meta.setdefault("start_time", datetime.now(timezone.utc).isoformat(timespec="milliseconds"))
+        meta.setdefault("start_time", wall_time_iso())
+        _check_meta(meta, max_bodies, self.path)
         header = {
             "format": "ktake", "version": VERSION, "joint_set": joint_set.to_json(),
             "max_bodies": max_bodies, "arrays": self.arrays,
@@ -177,13 +222,7 @@ class TakeWriter:
             "record_size": self.dtype.itemsize, "layout": _layout_json(self.dtype), "meta": meta,
         }
         # Encode before creating the file, so bad metadata leaves no file behind.
-        try:
-            text = json.dumps(header, ensure_ascii=False, allow_nan=False).encode("utf-8")
-        except (TypeError, ValueError) as exc:
-            raise KinectError(f"metadata is not JSON-able: {exc}", path=self.path) from None
-        head = _PREFIX.pack(MAGIC, VERSION, len(text)) + text
-        head += _CRC.pack(zlib.crc32(head))
-        head += bytes(-len(head) % HEADER_ALIGN)
+        head = _encode_header(header, self.path)
         self.data_offset = len(head)
 
         # One record is filled in place and written; blank holds the padding
@@ -210,9 +249,12 @@ class TakeWriter:
         except OSError as exc:
             raise KinectError(f"cannot create: {exc.strerror}", path=self.path) from None
         try:
+            if fcntl is not None:
+                # A file just created exclusively: nobody else can hold its lock.
+                fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             self._write(head, 0)
             os.fsync(self._fd)
-            _fsync_directory(self.path)
+            fsync_directory(os.path.dirname(os.path.abspath(self.path)))
         except (OSError, KinectError) as exc:
             # Nothing is recorded yet: remove the file rather than leave half a header.
             os.close(self._fd)
@@ -222,7 +264,7 @@ class TakeWriter:
                 raise
             raise KinectError(f"cannot create: {exc.strerror}", path=self.path) from None
         self._size = self.data_offset
-        self._last_sync = time.monotonic()
+        self._last_sync = self._clock()
 
     @property
     def frames_written(self) -> int:
@@ -351,11 +393,11 @@ class TakeWriter:
             os.fsync(self._fd)
         except OSError as exc:
             raise KinectError(f"sync failed: {exc.strerror}", path=self.path) from None
-        self._last_sync = time.monotonic()
+        self._last_sync = self._clock()
 
     def sync_if_due(self) -> None:
         """Sync if SYNC_INTERVAL_S has passed since the last sync."""
-        if time.monotonic() - self._last_sync >= SYNC_INTERVAL_S:
+        if self._clock() - self._last_sync >= SYNC_INTERVAL_S:
             self.sync()
 
     def close(self) -> None:
@@ -410,21 +452,6 @@ class TakeWriter:
         if n_frames:
             self._frames += n_frames
             self._size += len(view)
-
-
-def _fsync_directory(path: str) -> None:
-    """Make the new file's directory entry durable (POSIX only)."""
-    if os.name != "posix":
-        return
-    fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    except OSError as exc:
-        # Some file systems cannot sync a directory; the data is synced anyway.
-        if exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
-            raise
-    finally:
-        os.close(fd)
 
 
 def write_take(path: str | os.PathLike, motion: Motion, **meta_overrides) -> None:
@@ -578,11 +605,7 @@ def open_take(path: str | os.PathLike) -> Take:
     damaged or foreign file raises KinectError naming the file and the offset.
     """
     path = os.fspath(path)
-    try:
-        f = open(path, "rb")
-    except OSError as exc:
-        raise KinectError(f"cannot open: {exc.strerror}", path=path) from None
-    with f:
+    with _open_to_read(path) as f:
         try:
             size = os.fstat(f.fileno()).st_size
             header, data_offset = _read_header(path, f, size)
@@ -592,6 +615,66 @@ def open_take(path: str | os.PathLike) -> Take:
         except OSError as exc:
             raise KinectError(f"cannot read: {exc.strerror}", path=path) from None
     return take
+
+
+def update_meta(path: str | os.PathLike, **changes) -> None:
+    """Change a finished take's metadata: ``update_meta("t.ktake", body_names=["Ana", ""])``.
+
+    Each keyword sets that ``meta`` key; None removes it.  Only the header is
+    rewritten: the frame records (a torn tail too) are copied byte for byte,
+    in pieces, into a new file beside the take that then replaces it
+    (:func:`convert.fileio.atomic_write`), so a crash or an error at any
+    point leaves the take as it was.  The file keeps its modification time;
+    its mode is what a new file gets under the umask.
+
+    Refuses, with a KinectError naming the file, a take still being written
+    (its writer holds the lock) and a damaged take (any record failing its
+    checksum: it is for ``open_take`` to say where, not for a rewrite to
+    carry on).
+    """
+    path = os.fspath(path)
+    with _open_to_read(path) as f:
+        if fcntl is not None:
+            try:
+                # Held until the new file is in place: no writer, no second update.
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise KinectError("is being recorded; change its details once the recording "
+                                  "has ended", path=path) from None
+        with open_take(path) as take:
+            take.verify()
+            header, data_offset = take.header, take.data_offset
+        meta = dict(header["meta"])
+        for key, value in changes.items():
+            if value is None:
+                meta.pop(key, None)
+            else:
+                meta[key] = value
+        _check_meta(meta, header["max_bodies"], path)
+        head = _encode_header({**header, "meta": meta}, path)
+        stat = os.fstat(f.fileno())
+        f.seek(data_offset)
+        left = stat.st_size - data_offset
+        try:
+            with atomic_write(path, overwrite=True) as out:
+                out.write(head)
+                while left > 0:
+                    chunk = f.read(min(_COPY_CHUNK, left))
+                    if not chunk:
+                        raise KinectError("the take got shorter while it was copied", path=path)
+                    out.write(chunk)
+                    left -= len(chunk)
+            os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+        except OSError as exc:
+            raise KinectError(f"cannot rewrite the header: {exc.strerror or exc}",
+                              path=path) from None
+
+
+def _open_to_read(path: str):
+    try:
+        return open(path, "rb")
+    except OSError as exc:
+        raise KinectError(f"cannot open: {exc.strerror}", path=path) from None
 
 
 def _read_header(path: str, f, size: int) -> tuple[dict, int]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import importlib.util
 import json
@@ -10,9 +11,11 @@ import signal
 import struct
 import subprocess
 import sys
+import re
 import tempfile
 import zlib
 from dataclasses import replace
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +29,8 @@ from convert.motion import Frame, Motion
 from convert.skeleton import KINECT_V1, KINECT_V2, NITE2
 from kinect.errors import KinectError
 from kinect.take import (HEADER_ALIGN, MAGIC, RECORD_MARKER, TakeWriter, open_take,
-                         record_dtype, write_take)
+                         record_dtype, update_meta, write_take)
+from tests.fakeclock import FakeClock
 
 REPO = Path(__file__).resolve().parents[1]
 CHILD = Path(__file__).with_name("take_writer_child.py")
@@ -369,23 +373,49 @@ def test_append_motion_rejects_what_the_take_cannot_hold(tmp_path):
         assert writer.frames_written == 3
 
 
-def test_syncs_at_least_once_per_interval(tmp_path, monkeypatch):
+def test_syncs_once_the_interval_has_passed_on_its_clock(tmp_path, monkeypatch):
     synced = []
     real_fsync = os.fsync
     monkeypatch.setattr(take_module.os, "fsync", lambda fd: synced.append(fd) or real_fsync(fd))
-    monkeypatch.setattr(take_module, "SYNC_INTERVAL_S", 0.05)
-    with TakeWriter(tmp_path / "take.ktake", KINECT_V1) as writer:
+    clock = FakeClock()
+    with TakeWriter(tmp_path / "take.ktake", KINECT_V1, clock=clock) as writer:
         after_create = len(synced)
         writer.append(good_frame(0))
-        assert len(synced) == after_create
-        clock = take_module.time.monotonic() + 0.06
-        while take_module.time.monotonic() < clock:
-            pass
+        clock.advance(take_module.SYNC_INTERVAL_S - 0.001)
         writer.append(good_frame(1))
+        writer.sync_if_due()
+        assert len(synced) == after_create
+        clock.advance(0.001)
+        writer.append(good_frame(2))
         assert len(synced) == after_create + 1
         writer.sync_if_due()
         assert len(synced) == after_create + 1
-    assert len(synced) == after_create + 2
+        clock.advance(take_module.SYNC_INTERVAL_S)
+        writer.sync_if_due()  # while idle: nothing appended, still synced on time
+        assert len(synced) == after_create + 2
+    assert len(synced) == after_create + 3
+
+
+def test_start_time_defaults_to_local_wall_time_with_its_offset(tmp_path):
+    before = datetime.now().astimezone()
+    with TakeWriter(tmp_path / "take.ktake", KINECT_V1):
+        pass
+    after = datetime.now().astimezone()
+    with open_take(tmp_path / "take.ktake") as take:
+        text = take.motion.meta["start_time"]
+    start = datetime.fromisoformat(text)
+    assert start.utcoffset() == before.utcoffset()
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}[+-]\d\d:\d\d", text)
+    assert before - timedelta(milliseconds=1) <= start <= after
+
+
+@pytest.mark.parametrize("names", [["Ana", "Ben", "Cy"], "Ana", [1, 2], ["Ana", None]])
+def test_body_names_must_be_a_name_per_slot(tmp_path, names):
+    path = tmp_path / "take.ktake"
+    with pytest.raises(KinectError, match="body_names") as excinfo:
+        TakeWriter(path, KINECT_V1, max_bodies=2, meta={"body_names": names})
+    one_line_error(excinfo, path)
+    assert not path.exists()
 
 
 def test_disk_full_keeps_the_frames_before(tmp_path, monkeypatch):
@@ -428,6 +458,147 @@ def test_closed_writer_and_take_refuse_work(tmp_path):
     take.close()
     with pytest.raises(KinectError, match="closed"):
         take.verify()
+
+
+# Changing a finished take's metadata
+
+
+def records_of(path: Path) -> bytes:
+    with open_take(path) as take:
+        offset = take.data_offset
+    return path.read_bytes()[offset:]
+
+
+def test_update_meta_renames_body_slots_and_leaves_the_records_byte_identical(tmp_path):
+    path = tmp_path / "duet.ktake"
+    write_take(path, make_motion(frames=50, optional=OPTIONAL, values=("v",)),
+               notes="old notes", title="Duet")
+    records = records_of(path)
+    old_time = 1_500_000_000.123456789
+    os.utime(path, ns=(int(old_time * 1e9),) * 2)
+    mtime_ns = path.stat().st_mtime_ns
+    update_meta(path, body_names=["Ana", ""], notes=None, dance="Tango")
+    with open_take(path) as take:
+        take.verify()
+        assert take.frames == 50 and take.dropped_bytes == 0
+        meta = take.motion.meta
+    assert meta["body_names"] == ["Ana", ""] and meta["dance"] == "Tango"
+    assert "notes" not in meta and meta["title"] == "Duet"
+    assert records_of(path) == records
+    assert path.stat().st_mtime_ns == mtime_ns
+    assert [p.name for p in tmp_path.iterdir()] == ["duet.ktake"]  # no temporary file left
+
+
+def test_update_meta_moves_the_records_when_the_header_grows_past_a_page(tmp_path):
+    path = tmp_path / "take.ktake"
+    write_take(path, make_motion(frames=20))
+    records = records_of(path)
+    update_meta(path, notes="ü" * 5000)
+    with open_take(path) as take:
+        assert take.data_offset == 3 * HEADER_ALIGN
+        take.verify()
+        assert take.motion.meta["notes"] == "ü" * 5000
+    assert records_of(path) == records
+
+
+def test_update_meta_keeps_a_torn_tail_as_it_was(tmp_path):
+    path = tmp_path / "cut.ktake"
+    write_take(path, make_motion(frames=10))
+    with open(path, "r+b") as f:
+        f.truncate(path.stat().st_size - 7)
+    tail = records_of(path)
+    update_meta(path, title="Recovered")
+    with open_take(path) as take:
+        assert take.frames == 9 and take.dropped_bytes > 0
+        assert take.motion.meta["title"] == "Recovered"
+    assert records_of(path) == tail
+
+
+def test_update_meta_failing_mid_copy_leaves_the_take_untouched(tmp_path, monkeypatch):
+    path = tmp_path / "take.ktake"
+    write_take(path, make_motion(frames=200))
+    before = path.read_bytes()
+    monkeypatch.setattr(take_module, "_COPY_CHUNK", 4096)
+    real_atomic_write = take_module.atomic_write
+
+    class DyingFile:
+        """The temporary file; the process 'dies' after two pieces of records."""
+
+        def __init__(self, f):
+            self.f, self.writes = f, 0
+
+        def write(self, data):
+            self.writes += 1
+            if self.writes == 4:
+                raise KeyboardInterrupt  # as a kill would stop it, mid-copy
+            return self.f.write(data)
+
+    @contextlib.contextmanager
+    def dying(path, overwrite):
+        with real_atomic_write(path, overwrite=overwrite) as f:
+            yield DyingFile(f)
+
+    monkeypatch.setattr(take_module, "atomic_write", dying)
+    with pytest.raises(KeyboardInterrupt):
+        update_meta(path, title="never")
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["take.ktake"]
+
+
+@pytest.mark.skipif(os.name != "posix", reason="umask is POSIX")
+def test_update_meta_gives_the_mode_the_umask_allows(tmp_path):
+    path = tmp_path / "take.ktake"
+    write_take(path, make_motion())
+    old = os.umask(0o027)
+    try:
+        update_meta(path, title="x")
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o640
+
+
+@pytest.mark.skipif(take_module.fcntl is None, reason="needs POSIX advisory locks")
+def test_update_meta_refuses_a_take_being_written(tmp_path):
+    path = tmp_path / "live.ktake"
+    with TakeWriter(path, KINECT_V1) as writer:
+        writer.append(good_frame(0))
+        before = path.read_bytes()
+        with pytest.raises(KinectError, match="being recorded") as excinfo:
+            update_meta(path, title="too early")
+        one_line_error(excinfo, path)
+        assert path.read_bytes() == before
+        writer.append(good_frame(1))
+    update_meta(path, title="after")
+    with open_take(path) as take:
+        assert take.frames == 2 and take.motion.meta["title"] == "after"
+
+
+def test_update_meta_refuses_damaged_and_foreign_files(tmp_path):
+    path = tmp_path / "damaged.ktake"
+    write_take(path, make_motion(frames=5))
+    with open_take(path) as take:
+        offset = take.data_offset + 2 * take.record_size + 20
+    flip_byte(path, offset)
+    before = path.read_bytes()
+    with pytest.raises(KinectError, match="checksum mismatch") as excinfo:
+        update_meta(path, title="x")
+    assert "frame 2" in one_line_error(excinfo, path)
+    assert path.read_bytes() == before
+    foreign = tmp_path / "notes.txt"
+    foreign.write_text("hello")
+    with pytest.raises(KinectError, match="not a take"):
+        update_meta(foreign, title="x")
+    assert foreign.read_text() == "hello"
+    good = tmp_path / "good.ktake"
+    write_take(good, make_motion(frames=5))
+    before = good.read_bytes()
+    with pytest.raises(KinectError, match="body_names"):
+        update_meta(good, body_names="Ana")
+    with pytest.raises(KinectError, match="JSON"):
+        update_meta(good, notes=object())
+    assert good.read_bytes() == before
+    with pytest.raises(KinectError, match="no such file|cannot open"):
+        update_meta(tmp_path / "nope.ktake", title="x")
 
 
 # Crashes: killed writers, cut-off files, torn tails
