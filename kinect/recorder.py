@@ -1,10 +1,23 @@
-"""Record a running frame source into a take file, losslessly, off the source thread.
+"""Record a running frame source into a take file, off the source thread.
 
-The source thread only puts frames into a bounded :class:`FrameQueue` (it must
-never wait on a disk); the recorder's own thread drains the queue into a
-:class:`TakeWriter`, which syncs to disk at least once per second.  Whatever
+The source thread puts frames into a bounded :class:`FrameQueue`; the
+recorder's own thread drains the queue into a :class:`TakeWriter`, which
+syncs to disk at least once per second.  Who waits is the source's rule
+(:mod:`kinect.source`): a live sensor never waits on a disk, so a disk more
+than ``queue_s`` behind costs counted drops (:attr:`Recorder.dropped`); a
+replay waits for room, so a copy at any speed keeps every frame.  Whatever
 happens (a full disk, Ctrl+C, the sensor unplugged), every frame already
 written stays in the take.
+
+Metadata.  The take's ``start_time`` is the capture clock's: the local wall
+time (with its UTC offset) when the first frame was recorded; a source's
+own ``start_time`` never becomes the take's.  A live source's
+:attr:`~kinect.source.FrameSource.meta` describes this capture (sensor,
+device) and is the take's own; a replay's describes the recording replayed
+(its title, notes and credits, format, file), which is kept under
+``recorded_from`` and never becomes the take's own title or notes.  The
+``meta`` given to the recorder (title, dancer, dance, notes, ``body_names``)
+is the take's own and wins.
 """
 
 from __future__ import annotations
@@ -19,7 +32,6 @@ from kinect.errors import KinectError
 from kinect.source import FrameSource
 from kinect.take import TakeWriter
 
-_SOURCE_FILE_KEYS = ("format", "source", "timing")
 
 
 class Recorder:
@@ -27,15 +39,17 @@ class Recorder:
 
     ``max_duration_s`` ends the recording by itself once that much recorded
     time (from the first frame's timestamp) has been written.  ``queue_s`` is
-    how many seconds of frames may wait for the disk before frames are dropped
-    (and counted in :attr:`dropped`).
+    how many seconds of frames may wait for the disk before a live source
+    drops frames (counted in :attr:`dropped`) or a replay waits.  ``meta`` is
+    the take's own (see the module docstring); ``start_time`` in it is
+    ignored: the writer stamps the capture clock's.
     """
 
     def __init__(self, source: FrameSource, path: str | os.PathLike, *, meta: dict | None = None,
                  max_duration_s: float | None = None, queue_s: float = 60.0):
         self.source = source
         self.path = Path(path)
-        self.meta = dict(meta or {})
+        self.meta = {k: v for k, v in (meta or {}).items() if k != "start_time"}
         self.max_duration_s = max_duration_s
         self._queue = FrameQueue(max(1, int(source.fps_nominal * queue_s)))
         self._writer: TakeWriter | None = None
@@ -70,7 +84,8 @@ class Recorder:
 
     @property
     def dropped(self) -> int:
-        """Frames lost because the disk fell more than ``queue_s`` behind."""
+        """Frames a live source lost because the disk fell more than ``queue_s``
+        behind (always 0 for a replay, which waits instead)."""
         return self._queue.dropped
 
     @property
@@ -80,15 +95,23 @@ class Recorder:
             return 0.0
         return self._last_time_s - self._first_time_s
 
-    def _open_writer(self, frame: Frame) -> TakeWriter:
-        # Created on the first frame, when the layout (orientations, floor) is known.
+    def take_meta(self) -> dict:
+        """The take's metadata, as the module docstring says (``start_time``
+        is added by the writer when the first frame arrives)."""
         src = self.source
-        # What describes the source file is kept apart from the take's own facts.
-        inherited = {k: v for k, v in src.meta.items() if k not in _SOURCE_FILE_KEYS}
-        origin = {k: src.meta[k] for k in _SOURCE_FILE_KEYS if k in src.meta}
-        meta = {**inherited, **({"recorded_from": origin} if origin else {}), **self.meta}
+        if src.live:
+            own = {k: v for k, v in src.meta.items() if k != "start_time"}
+        else:
+            origin = {k: v for k, v in src.meta.items() if v is not None}
+            own = {"recorded_from": origin} if origin else {}
+        return {**own, **self.meta}
+
+    def _open_writer(self, frame: Frame) -> TakeWriter:
+        # Created on the first frame, when the layout (orientations, floor) is
+        # known; the writer stamps start_time then.
+        src = self.source
         return TakeWriter(self.path, src.joint_set, max_bodies=src.max_bodies,
-                          fps_nominal=src.fps_nominal, meta=meta,
+                          fps_nominal=src.fps_nominal, meta=self.take_meta(),
                           orientations_abs=frame.orientations_abs is not None,
                           orientations_hier=frame.orientations_hier is not None,
                           floor_planes=frame.floor_plane is not None,
@@ -121,6 +144,8 @@ class Recorder:
             self.error = exc
         finally:
             self.source.remove_consumer(self._queue)
+            # Releases a replay waiting for room: nobody will read this queue again.
+            self._queue.close()
             if self._writer is not None:
                 try:
                     self._writer.close()

@@ -1,0 +1,160 @@
+"""The Recorder: who waits for a slow disk, what a take says about itself."""
+
+from __future__ import annotations
+
+import threading
+import time
+from datetime import datetime
+
+import numpy as np
+import pytest
+
+import kinect.recorder as recorder_module
+from kinect.recorder import Recorder
+from kinect.recordings import open_recording
+from kinect.replay import LOOP_GAP_S, ReplaySource
+from kinect.source import SourceState
+from kinect.take import TakeWriter, open_take
+from tests.test_replay import FPS, Burst, make_motion
+
+
+LIVE_META = {"sensor": "fake sensor", "start_time": "2020-01-01T00:00:00+00:00"}
+
+
+def wait_until(condition, timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.002)
+
+
+@pytest.fixture
+def stalled_disk(monkeypatch):
+    """The recorder's writer stalls on its first frame until ``gate`` is set."""
+    gate = threading.Event()
+
+    class StalledWriter(TakeWriter):
+        def append(self, frame):
+            gate.wait(30.0)
+            super().append(frame)
+
+    monkeypatch.setattr(recorder_module, "TakeWriter", StalledWriter)
+    return gate
+
+
+def test_a_replay_recorded_onto_a_stalled_disk_keeps_every_frame(tmp_path, stalled_disk):
+    source = ReplaySource(make_motion(300), speed=None)
+    recorder = Recorder(source, tmp_path / "copy.ktake", queue_s=5 / FPS)  # room for 5 frames
+    recorder.start()
+    source.start()
+    # The writer holds one frame and the queue five: the replay waits for room.
+    wait_until(lambda: source.status.frames_delivered >= 6)
+    assert source.status.state is SourceState.RUNNING and source.running
+    stalled_disk.set()
+    wait_until(lambda: source.status.state is SourceState.FINISHED)
+    source.stop()
+    recorder.stop()
+    assert recorder.error is None
+    assert recorder.dropped == source.status.frames_dropped == 0
+    with open_take(tmp_path / "copy.ktake") as take:
+        assert take.frames == 300
+        np.testing.assert_array_equal(take.motion.positions_m[:, 0, 0, 0], np.arange(300))
+
+
+def test_a_live_source_recorded_onto_a_stalled_disk_drops_and_counts(tmp_path, stalled_disk):
+    source = Burst(make_motion(300), LIVE_META)
+    recorder = Recorder(source, tmp_path / "live.ktake", queue_s=5 / FPS)
+    recorder.start()
+    source.start()
+    # The sensor does not wait: it is done while the disk still stalls.
+    wait_until(lambda: source.status.state is SourceState.FINISHED)
+    stalled_disk.set()
+    source.stop()
+    recorder.stop()
+    assert recorder.error is None
+    written = recorder.frames_written
+    # A full queue, and the frame the writer held if it had taken one before the burst.
+    assert written in (5, 6)
+    assert recorder.dropped == source.status.frames_dropped == 300 - written
+    with open_take(tmp_path / "live.ktake") as take:
+        assert take.frames == written
+
+
+def test_a_recorder_that_ends_by_itself_releases_a_replay_waiting_for_room(tmp_path, stalled_disk):
+    source = ReplaySource(make_motion(300), speed=None, loop=True)
+    recorder = Recorder(source, tmp_path / "short.ktake", queue_s=5 / FPS, max_duration_s=2.0)
+    recorder.start()
+    source.start()
+    wait_until(lambda: source.status.frames_delivered >= 6)
+    stalled_disk.set()
+    recorder.finished.wait(20.0)
+    assert recorder.finished.is_set()
+    # The replay goes on for the display: nothing is left waiting on the closed queue.
+    delivered = source.status.frames_delivered
+    wait_until(lambda: source.status.frames_delivered > delivered + 100)
+    assert source.stop()
+    assert recorder.frames_written == 60
+
+
+def test_a_take_recorded_from_the_demo_has_its_own_start_time_and_keeps_the_credits_apart(tmp_path):
+    from resources import DEMO_TAKE
+
+    demo = open_recording(DEMO_TAKE)
+    assert demo.meta["start_time"] is None and demo.meta["notes"]
+    source = ReplaySource(demo, speed=None)
+    path = tmp_path / "from-demo.ktake"
+    recorder = Recorder(source, path, meta={"dancer": "Ana", "dance": "Salsa",
+                                            "body_names": ["Ana", "Ben"],
+                                            "start_time": "1999-01-01T00:00:00+00:00"})
+    before = datetime.now().astimezone()
+    recorder.start()
+    source.start()
+    wait_until(lambda: source.status.state is SourceState.FINISHED)
+    source.stop()
+    recorder.stop()
+    after = datetime.now().astimezone()
+    with open_take(path) as take:
+        meta = take.motion.meta
+        assert take.frames == demo.n_frames
+    # The capture clock's start time: local wall time with its offset.
+    start = datetime.fromisoformat(meta["start_time"])
+    assert start.utcoffset() == before.utcoffset() and before <= start <= after
+    # What the demo says about itself is kept under recorded_from, never as the take's own.
+    origin = meta["recorded_from"]
+    assert origin["notes"] == demo.meta["notes"] and origin["title"] == demo.meta["title"]
+    assert origin["format"] == "ktake" and "start_time" not in origin
+    assert "notes" not in meta and "title" not in meta
+    assert (meta["dancer"], meta["dance"], meta["body_names"]) == ("Ana", "Salsa", ["Ana", "Ben"])
+
+
+def test_a_live_source_meta_is_the_take_own_but_not_its_start_time(tmp_path):
+    source = Burst(make_motion(3), LIVE_META)
+    path = tmp_path / "live.ktake"
+    recorder = Recorder(source, path, meta={"title": "Warm-up"})
+    recorder.start()
+    source.start()
+    wait_until(lambda: source.status.state is SourceState.FINISHED)
+    source.stop()
+    recorder.stop()
+    with open_take(path) as take:
+        meta = take.motion.meta
+    assert meta["sensor"] == "fake sensor" and meta["title"] == "Warm-up"
+    assert meta["start_time"] != "2020-01-01T00:00:00+00:00" and "recorded_from" not in meta
+
+
+def test_a_take_recorded_across_the_demo_loop_point_marks_the_seam_as_a_gap(tmp_path):
+    from resources import DEMO_TAKE
+
+    demo = open_recording(DEMO_TAKE)
+    source = ReplaySource(demo, speed=None, loop=True, start_frame=demo.n_frames - 30)
+    path = tmp_path / "seam.ktake"
+    recorder = Recorder(source, path, max_duration_s=3.0)
+    recorder.start()
+    source.start()
+    assert recorder.finished.wait(20.0)
+    source.stop()
+    recorder.stop()
+    with open_take(path) as take:
+        steps = np.diff(take.motion.times_s)
+    gaps = steps[steps > 0.5]
+    assert len(gaps) == 1 and gaps[0] == pytest.approx(demo.frame_time_s + LOOP_GAP_S)
