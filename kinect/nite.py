@@ -69,7 +69,7 @@ from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Frame
 from convert.rotations import matrix_to_quat, quat_to_matrix
 from convert.skeleton import NITE2, JointSet
 from kinect.errors import KinectError
-from kinect.source import FrameSource, SourceState
+from kinect.source import FrameSource, SourceState, WaitUntil
 
 log = logging.getLogger(__name__)
 
@@ -149,15 +149,22 @@ class NiteSource(FrameSource):
     recording keeps everything before and after the gap.  NiTE restarts its
     user ids with the tracker, so the id-to-slot map starts empty after a
     reconnect.
+
+    A sensor does not wait (``live``): a full consumer drops and is counted
+    (see :mod:`kinect.source`).  ``clock`` and ``wait_until`` time the stall
+    timeout and the reconnect interval (as for
+    :class:`kinect.source.FrameSource`); each read blocks at most
+    :data:`_READ_TIMEOUT_S` of real time, so stop() is never held up longer.
     """
 
     def __init__(self, *, openni_dir: str | os.PathLike | None = None,
                  nite_dir: str | os.PathLike | None = None, device_uri: str | None = None,
                  max_bodies: int = 2, backend: NiteBackend | None = None,
                  reconnect_interval_s: float = 1.0, stall_timeout_s: float = 2.0,
-                 clock: Callable[[], float] = time.perf_counter, name: str | None = None,
+                 clock: Callable[[], float] = time.perf_counter,
+                 wait_until: WaitUntil | None = None, name: str | None = None,
                  gravity_reader: Callable[[], np.ndarray] | None = None):
-        super().__init__(name=name or "NiteSource", clock=clock)
+        super().__init__(name=name or "NiteSource", clock=clock, wait_until=wait_until)
         self._gravity_reader = gravity_reader
         if max_bodies < 1:
             raise ValueError(f"max_bodies must be at least 1, got {max_bodies}")

@@ -23,6 +23,7 @@ from kinect.nite import (USER_STATE_LOST, USER_STATE_NEW, USER_STATE_VISIBLE, Ni
 from kinect.recorder import Recorder
 from kinect.source import SourceState
 from kinect.take import open_take
+from tests.fakeclock import FakeClock
 
 openni_nite2 = pytest.importorskip("openni.nite2", reason="the openni package is not installed")
 c_nite = pytest.importorskip("openni._nite2")
@@ -100,6 +101,7 @@ class ScriptedSensor:
         self.started: list[int] = []
         self.closed = 0
         self.reading = threading.Event()
+        self.read_timeouts: list[float] = []
 
     def open(self):
         self.open_count += 1
@@ -117,6 +119,7 @@ class ScriptedTracker:
         self.sensor = sensor
 
     def read_frame(self, timeout_s):
+        self.sensor.read_timeouts.append(timeout_s)
         self.sensor.reading.set()
         try:
             item = self.sensor.frames.get(timeout=timeout_s)
@@ -133,7 +136,7 @@ class ScriptedTracker:
         self.sensor.closed += 1
 
 
-def wait_until(condition, timeout=2.0):
+def wait_until(condition, timeout=20.0):
     deadline = time.monotonic() + timeout
     while not condition():
         assert time.monotonic() < deadline, "timed out"
@@ -311,31 +314,49 @@ def test_full_consumer_counts_drops():
     assert source.status.frames_dropped == 2
 
 
-def test_stop_returns_quickly_while_blocked_in_read():
+def test_stop_is_never_held_up_longer_than_one_bounded_read():
     sensor = ScriptedSensor()
     source = NiteSource(backend=sensor)
     source.start()
-    assert sensor.reading.wait(2.0)
+    assert sensor.reading.wait(20.0)
     wait_until(lambda: source.status.state is SourceState.RUNNING)
-    t0 = time.perf_counter()
-    assert source.stop(timeout=1.0)
-    assert time.perf_counter() - t0 < 0.2
+    # The rule: no read blocks longer than 100 ms, and stop is seen between reads.
+    assert source.stop(timeout=10.0)
+    assert sensor.read_timeouts and max(sensor.read_timeouts) <= 0.1
     assert sensor.closed == 1
 
 
-def test_no_sensor_is_disconnected_with_the_reason_and_retried():
+def test_no_sensor_is_disconnected_with_the_reason_and_retried_every_interval():
+    clock = FakeClock()
     sensor = ScriptedSensor(opens=[SensorUnavailable("no depth sensor found")] * 1000)
-    source = NiteSource(backend=sensor, reconnect_interval_s=0.01)
+    source = NiteSource(backend=sensor, reconnect_interval_s=5.0, clock=clock,
+                        wait_until=clock.wait_until)
     states = []
     source.add_status_listener(states.append)
     with source:
-        wait_until(lambda: sensor.open_count >= 3)
+        clock.wait_idle()
+        assert sensor.open_count == 1
         assert source.status.state is SourceState.DISCONNECTED
         assert source.status.reason == "no depth sensor found"
-        t0 = time.perf_counter()
-    assert time.perf_counter() - t0 < 0.2
+        clock.advance(4.9)
+        clock.wait_idle()
+        assert sensor.open_count == 1
+        clock.advance(0.1)
+        clock.wait_idle()
+        assert sensor.open_count == 2
+        clock.skip_to_next()
+        assert sensor.open_count == 3
     assert [s.state for s in states] == [SourceState.STARTING, SourceState.DISCONNECTED,
                                          SourceState.STOPPED]
+
+
+def test_stop_ends_a_long_wait_before_reconnecting():
+    sensor = ScriptedSensor(opens=[SensorUnavailable("no depth sensor found")] * 1000)
+    source = NiteSource(backend=sensor, reconnect_interval_s=600.0)
+    source.start()
+    wait_until(lambda: source.status.state is SourceState.DISCONNECTED)
+    assert source.stop(timeout=10.0)  # not the 10 minutes to the next try
+    assert sensor.open_count == 1 and source.status.state is SourceState.STOPPED
 
 
 def test_missing_runtime_fails_the_run():
@@ -350,14 +371,24 @@ def test_missing_runtime_fails_the_run():
     assert source.stop()
 
 
-def test_silent_sensor_counts_as_unplugged():
+def test_silent_sensor_counts_as_unplugged_after_the_stall_timeout_on_its_clock():
+    clock = FakeClock()
     sensor = ScriptedSensor()
-    source = NiteSource(backend=sensor, stall_timeout_s=0.15, reconnect_interval_s=0.01)
+    source = NiteSource(backend=sensor, stall_timeout_s=2.0, reconnect_interval_s=1.0,
+                        clock=clock, wait_until=clock.wait_until)
     with source:
         sensor.frames.put(tracker_frame([], 1))
+        wait_until(lambda: source.status.frames_delivered == 1)
+        clock.advance(1.9)
+        reads = len(sensor.read_timeouts)
+        wait_until(lambda: len(sensor.read_timeouts) >= reads + 2)  # empty reads since
+        assert source.status.state is SourceState.RUNNING
+        clock.advance(0.2)
         wait_until(lambda: source.status.state is SourceState.DISCONNECTED)
-        assert "no frames for 0.15 s" in source.status.reason
-        wait_until(lambda: source.status.state is SourceState.RUNNING and sensor.open_count >= 2)
+        assert "no frames for 2 s" in source.status.reason
+        assert sensor.open_count == 1
+        clock.advance_to(clock.wait_idle())  # the reconnect interval
+        wait_until(lambda: source.status.state is SourceState.RUNNING and sensor.open_count == 2)
 
 
 def test_unplugged_mid_take_keeps_the_recording_and_reconnects(tmp_path):
@@ -406,18 +437,11 @@ def test_record_from_the_device_headless(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("kinect.nite.open_device_source",
                         lambda **_: NiteSource(backend=sensor, reconnect_interval_s=0.01))
 
-    def feed():
-        for i in range(1, 61):
-            sensor.frames.put(tracker_frame([user(1, NEW if i == 1 else SEEN, TRACKING)], i))
-            time.sleep(1 / 30)
-
-    feeder = threading.Thread(target=feed)
-    feeder.start()
+    # Two seconds of frames by their timestamps: --seconds counts the frames' own time.
+    for i in range(1, 61):
+        sensor.frames.put(tracker_frame([user(1, NEW if i == 1 else SEEN, TRACKING)], i))
     out = tmp_path / "live.ktake"
-    try:
-        assert main(["record", "--source", "device", "--seconds", "1", "-o", str(out)]) == 0
-    finally:
-        feeder.join()
+    assert main(["record", "--source", "device", "--seconds", "1", "-o", str(out)]) == 0
     err = capsys.readouterr().err
     assert "recorded 30 frames" in err
     with open_take(out) as take:
