@@ -1,8 +1,10 @@
 """The ``dancecap`` command line.
 
-Headless commands (``info``, ``record``, ``convert``, ``check``) import no Qt.  Bad input gives one
-line on stderr naming the file and the place, and exit code 2; never a
-traceback.
+Headless commands (``info``, ``record``, ``convert``, ``check``, ``devices``) import no Qt.
+Bad input gives one line on stderr naming the file and the place, and exit
+code 2; never a traceback.  What a reader finds and mends without refusing
+the file (a torn tail dropped, repeated frames, inferred BVH units) is
+printed as it is found, one ``dancecap: warning: ...`` line each on stderr.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ import argparse
 import json
 import math
 import os
-import re
 import signal
 import sys
 import threading
@@ -20,8 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from convert.errors import DancecapError
+from convert.errors import ConvertError, DancecapError, OutputExists
 from convert.motion import Motion
+from convert.names import dancer_number
+from convert.pipeline import METHODS, UNITS
+from convert.profiles import PROFILES
+from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from kinect.recordings import FORMATS, open_recording, sniff
 
 EXIT_OK = 0
@@ -43,6 +48,18 @@ def _resolve_source(name: str) -> Path:
 
 def _speed(text: str) -> float | None:
     return None if text == "max" else _positive(text)
+
+
+def _warn(line: str) -> None:
+    """A reader's non-fatal finding, printed at once (``open_recording(report=...)``)."""
+    print(f"dancecap: warning: {line}", file=sys.stderr, flush=True)
+
+
+def _rotation_order(text: str) -> str:
+    try:
+        return check_rotation_order(text)
+    except ConvertError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
 
 
 def _positive(text: str) -> float:
@@ -91,25 +108,45 @@ def _jsonable(value) -> bool:
 
 
 def _print_info(path: Path, s: dict) -> None:
+    from app.text import body_label
+
     out = sys.stdout
-    print(f"file:         {path}", file=out)
-    print(f"format:       {s['format']} ({FORMATS.get(s['format'], '')})", file=out)
-    print(f"joint set:    {s['joint_set']} ({s['joints']} joints)", file=out)
-    print(f"frames:       {s['frames']}", file=out)
-    print(f"duration:     {s['duration_s']:.3f} s ({s['timing']}; nominal {s['fps_nominal']:g} fps)",
-          file=out)
+    meta = s["meta"]
+
+    def line(label: str, text) -> None:
+        print(f"{label + ':':<14}{text}", file=out)
+
+    line("file", path)
+    line("format", f"{s['format']} ({FORMATS.get(s['format'], '')})")
+    line("joint set", f"{s['joint_set']} ({s['joints']} joints)")
+    line("frames", s["frames"])
+    line("duration", f"{s['duration_s']:.3f} s ({s['timing']}; nominal {s['fps_nominal']:g} fps)")
     gaps = s["gaps"]
     if gaps["count"]:
-        print(f"gaps:         {gaps['count']} longer than two frame times (longest {gaps['longest_s']:.3f} s)",
-              file=out)
-    print(f"bodies:       {s['bodies']} seen in {s['body_slots']} slot(s)", file=out)
-    print(f"orientations: {'yes' if s['orientations'] else 'no'}", file=out)
+        line("gaps", f"{gaps['count']} longer than two frame times (longest {gaps['longest_s']:.3f} s)")
+    line("bodies", f"{s['bodies']} seen in {s['body_slots']} slot(s)")
+    line("orientations", "yes" if s["orientations"] else "no")
     if "dropped_bytes" in s:
-        print(f"recovered:    {s['dropped_bytes']} incomplete bytes at the end were dropped"
-              if s["dropped_bytes"] else "recovered:    complete (no bytes dropped)", file=out)
-    for key in ("title", "dancer", "sensor", "notes"):
-        if s["meta"].get(key):
-            print(f"{key + ':':<14}{s['meta'][key]}", file=out)
+        line("recovered", f"{s['dropped_bytes']} incomplete bytes at the end were dropped"
+             if s["dropped_bytes"] else "complete (no bytes dropped)")
+    if meta.get("duplicate_frames"):
+        line("duplicates", f"{meta['duplicate_frames']} frames repeat the frame index of the "
+                           "line before (kept as extra frames at the same time)")
+    for key in ("title", "dancer", "dance", "sensor", "start_time", "notes"):
+        if meta.get(key):
+            line(key.replace("_", " "), meta[key])
+    names = meta.get("body_names")
+    if isinstance(names, list) and any(isinstance(n, str) and n.strip() for n in names):
+        line("body names", ", ".join(body_label(slot, names) for slot in range(len(names))))
+    # What a replayed recording said about itself, apart from the take's own facts.
+    origin = meta.get("recorded_from")
+    if isinstance(origin, dict):
+        described = origin.get("title") or origin.get("source")
+        if described:
+            line("source", described)
+        credits = origin.get("credits") or origin.get("notes")
+        if credits:
+            line("credits", credits)
     width = max(len(n) for n in s["joint_states"]) + 2
     print(f"\n{'joint':<{width}}{'tracked':>9}{'inferred':>10}{'missing':>9}", file=out)
     for name, f in s["joint_states"].items():
@@ -119,7 +156,7 @@ def _print_info(path: Path, s: dict) -> None:
 def cmd_info(args) -> int:
     path = _resolve_source(args.file)
     fmt = args.from_ or sniff(path)
-    motion = open_recording(path, fmt=fmt, fps_in=args.fps_in)
+    motion = open_recording(path, fmt=fmt, fps_in=args.fps_in, report=_warn)
     summary = summarize(motion, fmt)
     if summary["format"] == "ktake":
         from kinect.take import open_take
@@ -135,19 +172,22 @@ def cmd_info(args) -> int:
 
 # -- record -------------------------------------------------------------------------------------
 
+_TAKE_DETAILS = ("title", "dancer", "dance", "notes")
+
+
 def cmd_record(args) -> int:
     from kinect.recorder import Recorder
     from kinect.replay import ReplaySource
 
     out = Path(args.output)
-    meta = {k: v for k, v in (("title", args.title), ("dancer", args.dancer), ("notes", args.notes)) if v}
+    meta = {key: getattr(args, key) for key in _TAKE_DETAILS if getattr(args, key)}
     if args.source == "device":
         from kinect.nite import open_device_source
         source_path = "Kinect"
         source = open_device_source()
     else:
         source_path = _resolve_source(args.source)
-        motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in)
+        motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
         if motion.n_frames == 0:
             raise CliError(f"{source_path}: the recording has no frames")
         # A finite take plays in a loop until the requested time has been recorded.
@@ -171,13 +211,16 @@ def cmd_record(args) -> int:
             recorder.finished.wait(0.05)
     finally:
         source.stop()
-        recorder.stop()
+        # Nothing queued is given up: wait for the writer however long the disk takes.
+        recorder.stop(timeout=None)
         signal.signal(signal.SIGINT, previous)
     status = source.status
-    print(f"recorded {recorder.frames_written} frames ({recorder.recorded_s:.2f} s) to {out}"
-          + (" (stopped by Ctrl+C)" if interrupted.is_set() else ""), file=sys.stderr)
+    print(f"recorded {recorder.frames_written} frames ({recorder.recorded_s:.2f} s) to {out}, "
+          f"{recorder.dropped} dropped" + (" (stopped by Ctrl+C)" if interrupted.is_set() else ""),
+          file=sys.stderr)
     if recorder.dropped:
-        print(f"warning: {recorder.dropped} frames were dropped: the disk was too slow", file=sys.stderr)
+        _warn(f"{out}: {recorder.dropped} frames from the sensor were dropped: the disk fell "
+              "more than a minute behind")
     if recorder.error is not None:
         raise recorder.error
     if status.state.name == "FAILED":
@@ -187,6 +230,26 @@ def cmd_record(args) -> int:
 
 # -- convert and check ---------------------------------------------------------------------------
 
+def _output_target(text: str | None, n_inputs: int) -> Path | None:
+    """``-o``: None (beside each input), a folder (one that exists, or one
+    ending with a slash, created with its parents) or a ``.bvh`` file."""
+    if text is None:
+        return None
+    out = Path(text)
+    wants_folder = text.endswith(("/", os.sep)) or out.is_dir()
+    if not wants_folder:
+        if n_inputs > 1:
+            raise CliError(f"{out}: with several inputs, -o must be a folder (end it with / to "
+                           "create it)")
+        return out
+    if not out.is_dir():
+        if out.exists():
+            raise CliError(f"{out}: not a folder")
+        out.mkdir(parents=True)
+        print(f"created folder {out}", file=sys.stderr)
+    return out
+
+
 def cmd_convert(args) -> int:
     from convert.pipeline import check_options, convert_to_bvh_files
 
@@ -194,20 +257,18 @@ def cmd_convert(args) -> int:
                    rotation_order=args.rotation_order)
     check_options(**options)
     inputs = [_resolve_source(name) for name in args.inputs]
-    out = Path(args.output) if args.output else None
-    if len(inputs) > 1 and out is not None and not out.is_dir():
-        raise CliError(f"{out}: with several inputs, -o must be an existing folder")
+    out = _output_target(args.output, len(inputs))
     for path in inputs:
-        motion = open_recording(path, fmt=args.from_, fps_in=args.fps_in)
-        results = convert_to_bvh_files(motion, out if out is not None else path.parent, name=path.stem,
-                                       overwrite=args.force, **options)
+        motion = open_recording(path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
+        try:
+            results = convert_to_bvh_files(motion, out if out is not None else path.parent,
+                                           name=path.stem, overwrite=args.force, **options)
+        except OutputExists as exc:
+            raise CliError(f"{exc} (use --force to replace it)") from None
         for r in results:
             print(f"wrote {r.path} ({r.frames} frames at {1 / r.frame_time_s:g} fps, {args.method}, "
                   f"{args.profile}, {args.units}; {r.report.summary()})", file=sys.stderr)
     return EXIT_OK
-
-
-_DANCER_SUFFIX = re.compile(r"_dancer(\d+)$")
 
 
 def cmd_check(args) -> int:
@@ -215,16 +276,15 @@ def cmd_check(args) -> int:
     from convert.check import check_bvh
     from convert.timing import dancers
 
-    bvh = read_bvh(args.bvh)
+    bvh = read_bvh(args.bvh, report=_warn)
     source_path = _resolve_source(args.against)
-    motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in)
+    motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
     found = dancers(motion)
     if not found:
         raise CliError(f"{source_path}: no dancer was tracked in any frame")
     number = args.dancer
     if number is None:
-        match = _DANCER_SUFFIX.search(Path(args.bvh).stem)
-        number = int(match.group(1)) if match else 1
+        number = dancer_number(args.bvh) or 1
     if not 1 <= number <= len(found):
         raise CliError(f"{source_path}: has {len(found)} dancer(s), not a dancer {number}")
     report = check_bvh(bvh, motion, body=found[number - 1])
@@ -281,34 +341,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive, metavar="S", help="how long to record (default: the whole source)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="FACTOR|max",
                    help="replay speed factor, or 'max' for as fast as possible (default 1)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.ktake", help="the new take file")
-    p.add_argument("--title")
-    p.add_argument("--dancer")
-    p.add_argument("--notes")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.ktake",
+                   help="the new take file (never overwritten)")
+    p.add_argument("--title", help="the take's title, e.g. 'Solo, second try'")
+    p.add_argument("--dancer", help="who dances (names per body slot can be set later in the app)")
+    p.add_argument("--dance", help="the dance or piece, e.g. 'Salsa' or 'Giselle, act 2'")
+    p.add_argument("--notes", help="anything else worth keeping with the take")
     add_input_options(p)
     p.set_defaults(run=cmd_record)
 
-    p = sub.add_parser("devices", help="list Kinects and the OpenNI2/NiTE2 runtimes, with fixes")
+    p = sub.add_parser("devices", help="list Kinects and the OpenNI2/NiTE2 runtimes, with fixes",
+                       description="Lists the Kinect sensors on USB and the OpenNI2 and NiTE2 "
+                                   "runtimes dancecap looks for (and where), then says what to "
+                                   "fix, one line each, before a Kinect can be recorded from.")
     p.set_defaults(run=cmd_devices)
 
     p = sub.add_parser("convert", help="convert takes or dataset files to BVH")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="a .ktake, dataset file or 'demo'")
     p.add_argument("-o", "--output", metavar="OUT",
-                   help="a .bvh file, or a folder (default: beside the input)")
-    p.add_argument("--method", default="exact", choices=("exact", "paper"),
-                   help="exact (default) or the paper's method")
-    p.add_argument("--profile", default="motionbuilder", choices=("motionbuilder", "kinect"),
+                   help="a .bvh file, or a folder: an existing one, or one ending with / "
+                        "(created with its parents); default: beside the input")
+    p.add_argument("--method", default="exact", choices=METHODS,
+                   help="how joint rotations are solved: exact (default) or the paper's "
+                        "method (a reference)")
+    p.add_argument("--profile", default="motionbuilder", choices=PROFILES,
                    help="joint names and rest pose (default motionbuilder: HumanIK names, T-pose)")
-    p.add_argument("--units", default="cm", choices=("cm", "m"), help="default cm")
+    p.add_argument("--units", default="cm", choices=UNITS, help="length unit (default cm)")
     p.add_argument("--fps", type=_positive, default=30.0, help="BVH frame rate (default 30)")
-    p.add_argument("--rotation-order", default="ZXY", metavar="ORDER",
-                   help="rotation channel order, a permutation of XYZ (default ZXY)")
+    p.add_argument("--rotation-order", type=_rotation_order, default="ZXY", metavar="ORDER",
+                   help=f"rotation channel order: {', '.join(ROTATION_ORDERS)} (default ZXY)")
     p.add_argument("--force", action="store_true", help="replace existing BVH files")
     add_input_options(p)
     p.set_defaults(run=cmd_convert)
 
     p = sub.add_parser("check", help="measure a BVH file against the recording it came from")
-    p.add_argument("bvh", metavar="OUT.bvh")
+    p.add_argument("bvh", metavar="OUT.bvh",
+                   help="the BVH file to measure, as dancecap convert wrote it")
     p.add_argument("--against", required=True, metavar="INPUT", help="the take or dataset file")
     p.add_argument("--dancer", type=int, metavar="K",
                    help="which dancer of the input (default: from the _dancerK file name, else 1)")
@@ -322,8 +390,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "run", None) is None:
-        if args.output is not None and not args.output.is_dir():
-            print(f"dancecap: {args.output}: folder does not exist", file=sys.stderr)
+        # A missing takes folder is created by the session (and said so in its status bar).
+        if args.output is not None and args.output.exists() and not args.output.is_dir():
+            print(f"dancecap: {args.output}: not a folder", file=sys.stderr)
             return EXIT_BAD_INPUT
         from app.gui import run_app
         return run_app(args.source, args.output)

@@ -130,14 +130,90 @@ def test_record_from_a_take_at_max_speed(tmp_path):
     src, out = tmp_path / "src.ktake", tmp_path / "out.ktake"
     motion = _small_take(src)
     rc, _, err = run_cli("record", "--source", str(src), "--speed", "max", "-o", str(out),
-                         "--title", "Jota", "--dancer", "Ana", check_rc=0)
-    assert "recorded 90 frames" in err
+                         "--title", "Jota", "--dancer", "Ana", "--dance", "Jota aragonesa",
+                         "--notes", "warm-up", check_rc=0)
+    assert "recorded 90 frames" in err and ", 0 dropped" in err
     with open_take(out) as take:
         assert take.frames == 90 and take.dropped_bytes == 0
         recorded = take.motion
-        assert recorded.meta["title"] == "Jota" and recorded.meta["dancer"] == "Ana"
+        meta = recorded.meta
+        assert (meta["title"], meta["dancer"], meta["dance"], meta["notes"]) == (
+            "Jota", "Ana", "Jota aragonesa", "warm-up")
+        assert meta["recorded_from"]["title"] == "test" and meta["start_time"]
         np.testing.assert_array_equal(recorded.positions_m, motion.positions_m)
         np.testing.assert_allclose(recorded.times_s, motion.times_s)
+
+
+def test_info_text_names_the_dance_the_bodies_and_the_source_apart(tmp_path):
+    path = tmp_path / "duet.ktake"
+    rng = np.random.default_rng(2)
+    positions = rng.normal(scale=0.3, size=(30, 2, 20, 3)).astype(np.float32) + np.float32([0, 0, 2.5])
+    write_take(path, Motion.from_positions(KINECT_V1, positions), title="Duet", dance="Tango",
+               body_names=["Ana", ""], start_time="2026-12-15T09:30:12.345+01:00",
+               recorded_from={"title": "Salsa (CMU)", "notes": "mocap.cs.cmu.edu credits"})
+    _, out, err = run_cli("info", str(path), check_rc=0)
+    lines = dict(line.split(":", 1) for line in out.splitlines() if ":" in line and line[0] != " ")
+    assert lines["title"].strip() == "Duet" and lines["dance"].strip() == "Tango"
+    assert lines["body names"].strip() == "Ana, Dancer 2"
+    assert lines["start time"].strip() == "2026-12-15T09:30:12.345+01:00"
+    assert lines["source"].strip() == "Salsa (CMU)"
+    assert lines["credits"].strip() == "mocap.cs.cmu.edu credits"
+    assert "notes" not in lines and err == ""
+
+
+def test_info_shows_and_warns_about_what_a_reader_mended(tmp_path, data_dir):
+    path = tmp_path / "cut.ktake"
+    _small_take(path)
+    with open(path, "r+b") as f:
+        f.truncate(path.stat().st_size - 7)
+    _, out, err = run_cli("info", str(path), check_rc=0)
+    assert "recovered:" in out and "incomplete bytes at the end were dropped" in out
+    assert err.startswith("dancecap: warning: ") and str(path) in err and err.count("\n") == 1
+    utk = data_dir / "utkinect-action3d/joints_s01_e01.txt"
+    _, out, err = run_cli("info", str(utk), check_rc=0)
+    assert "duplicates:   15 frames repeat" in out
+    assert err.startswith("dancecap: warning: ") and "15 frames repeat" in err
+
+
+def test_every_option_has_help(tmp_path):
+    _, record, _ = run_cli("record", "--help", check_rc=0)
+    for option, words in (("--title", "title"), ("--dancer", "who dances"),
+                          ("--dance", "the dance"), ("--notes", "anything else")):
+        assert option in record and words in record
+    _, devices, _ = run_cli("devices", "--help", check_rc=0)
+    assert "OpenNI2" in devices and "what to" in devices
+    _, check, _ = run_cli("check", "--help", check_rc=0)
+    assert "OUT.bvh" in check and "the BVH file to measure" in check
+    _, convert, _ = run_cli("convert", "--help", check_rc=0)
+    for choice in ("{exact,paper}", "{motionbuilder,kinect}", "{cm,m}", "XYZ, XZY, YXZ, YZX, ZXY, ZYX"):
+        assert choice in convert
+
+
+def test_convert_to_a_folder_with_a_trailing_slash_creates_it(tmp_path):
+    out = tmp_path / "new" / "bvh"
+    rc, _, err = run_cli("convert", "demo", "-o", f"{out}/", check_rc=0)
+    assert f"created folder {out}" in err
+    assert sorted(p.name for p in out.iterdir()) == ["demo_salsa_dancer1.bvh", "demo_salsa_dancer2.bvh"]
+    assert not (tmp_path / "new" / "bvh.bvh").exists()
+    # Into a folder that exists now, the files are there: one line, with the CLI's own hint.
+    rc, _, err = run_cli("convert", "demo", "-o", str(out))
+    assert rc == 2 and err.count("\n") == 1
+    assert err.strip().endswith("already exists (use --force to replace it)")
+    assert "created folder" not in err
+
+
+def test_convert_several_inputs_want_a_folder(tmp_path):
+    rc, _, err = run_cli("convert", "demo", "demo", "-o", str(tmp_path / "x"))
+    assert rc == 2 and "must be a folder" in err and err.count("\n") == 1
+    assert not (tmp_path / "x").exists()
+
+
+def test_the_app_takes_folder_must_not_be_a_file(tmp_path, capsys):
+    not_a_folder = tmp_path / "file.txt"
+    not_a_folder.write_text("x")
+    assert main(["--output", str(not_a_folder)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"dancecap: {not_a_folder}: not a folder\n"
 
 
 def test_record_seconds_loops_a_short_source_with_a_gap_at_the_seam(tmp_path):
@@ -154,6 +230,41 @@ def test_record_seconds_loops_a_short_source_with_a_gap_at_the_seam(tmp_path):
     _, info, _ = run_cli("info", str(out), "--json", check_rc=0)
     gaps = json.loads(info)["gaps"]
     assert gaps["count"] == 1 and gaps["longest_s"] > 0.5  # never interpolated across
+
+
+@pytest.fixture
+def two_busy_loops():
+    """Two processes spinning on the CPU, as on a loaded 2-core CI machine."""
+    loops = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    try:
+        yield
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait(timeout=10)
+
+
+def hour_of_two_dancers(path: Path) -> Motion:
+    """One hour at 30 fps (108,000 frames), Kinect v1, two dancers that move every frame."""
+    n = 108_000
+    rng = np.random.default_rng(3)
+    base = rng.normal(scale=0.3, size=(1, 2, 20, 3)).astype(np.float32) + np.float32([0, 0, 2.5])
+    sway = np.sin(np.arange(n, dtype=np.float32) / 30)[:, None, None, None] * np.float32(0.2)
+    motion = Motion.from_positions(KINECT_V1, base + sway, meta={"title": "an hour"})
+    write_take(path, motion)
+    return motion
+
+
+def test_record_an_hour_at_max_speed_on_a_loaded_machine_keeps_every_frame(tmp_path, two_busy_loops):
+    src, out = tmp_path / "hour.ktake", tmp_path / "copy.ktake"
+    hour_of_two_dancers(src)
+    rc, _, err = run_cli("record", "--source", str(src), "--speed", "max", "-o", str(out),
+                         check_rc=0)
+    assert "recorded 108000 frames" in err and ", 0 dropped" in err and "warning" not in err
+    with open_take(out) as copy, open_take(src) as original:
+        assert copy.frames == 108_000 and copy.dropped_bytes == 0
+        assert copy.motion.positions_m.tobytes() == original.motion.positions_m.tobytes()
+        np.testing.assert_array_equal(copy.motion.times_s, original.motion.times_s)
 
 
 def test_record_never_overwrites(tmp_path):
