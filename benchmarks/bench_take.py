@@ -5,9 +5,10 @@ Run on demand (not part of the test suite)::
     .venv/bin/python benchmarks/bench_take.py [--dir DIR] [--frames N]
 
 Prints write rates (frame by frame and a whole motion at once), open time,
-the time to read any frame, and the time of a full checksum pass, against the
-targets: open < 100 ms, any frame < 1 ms, writing >= 20,000 frames/s.  Exits
-1 if a target is missed.  The page cache is warm (the take was just written),
+the time to read any frame, the time of a full checksum pass, and the time
+and peak Python memory of ``update_meta`` (a header rewrite that copies the
+records), against the targets: open < 100 ms, any frame < 1 ms, writing >=
+20,000 frames/s.  Exits 1 if a target is missed.  The page cache is warm (the take was just written),
 as it is when a take is opened right after recording.
 """
 
@@ -18,6 +19,7 @@ import statistics
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Motion  # noqa: E402
 from convert.skeleton import KINECT_V1  # noqa: E402
-from kinect.take import TakeWriter, open_take, write_take  # noqa: E402
+from kinect.take import TakeWriter, open_take, update_meta, write_take  # noqa: E402
 
 FPS = 30.0
 HOUR_FRAMES = 108_000
@@ -126,6 +128,19 @@ def main() -> int:
         report("frames/s", take.frames / verify_s)
         report("MB/s", size_mb / verify_s)
         take.close()
+
+        records = whole_path.read_bytes()[take.data_offset:]
+        tracemalloc.start()
+        start = time.perf_counter()
+        update_meta(whole_path, body_names=["Ana", "Ben"], notes="renamed")
+        update_s = time.perf_counter() - start
+        _, peak_bytes = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        with open_take(whole_path) as renamed:
+            assert whole_path.read_bytes()[renamed.data_offset:] == records
+        print("update_meta (verify, new header, records copied in 1 MB pieces)")
+        report("seconds", update_s)
+        report("peak Python memory, MB", peak_bytes / 1e6)
     return 0 if all(results) else 1
 
 
