@@ -33,7 +33,6 @@ from kinect.source import FrameSource
 from kinect.take import TakeWriter
 
 
-
 class Recorder:
     """Writes every frame ``source`` delivers to a new take at ``path``.
 
@@ -95,7 +94,7 @@ class Recorder:
             return 0.0
         return self._last_time_s - self._first_time_s
 
-    def take_meta(self) -> dict:
+    def _take_meta(self) -> dict:
         """The take's metadata, as the module docstring says (``start_time``
         is added by the writer when the first frame arrives)."""
         src = self.source
@@ -111,7 +110,7 @@ class Recorder:
         # known; the writer stamps start_time then.
         src = self.source
         return TakeWriter(self.path, src.joint_set, max_bodies=src.max_bodies,
-                          fps_nominal=src.fps_nominal, meta=self.take_meta(),
+                          fps_nominal=src.fps_nominal, meta=self._take_meta(),
                           orientations_abs=frame.orientations_abs is not None,
                           orientations_hier=frame.orientations_hier is not None,
                           floor_planes=frame.floor_plane is not None,
