@@ -655,8 +655,10 @@ def update_meta(path: str | os.PathLike, **changes) -> None:
         stat = os.fstat(f.fileno())
         f.seek(data_offset)
         left = stat.st_size - data_offset
+        # Through a symbolic link, the take it points to is the one rewritten.
+        target = os.path.realpath(path)
         try:
-            with atomic_write(path, overwrite=True) as out:
+            with atomic_write(target, overwrite=True) as out:
                 out.write(head)
                 while left > 0:
                     chunk = f.read(min(_COPY_CHUNK, left))
@@ -664,7 +666,7 @@ def update_meta(path: str | os.PathLike, **changes) -> None:
                         raise KinectError("the take got shorter while it was copied", path=path)
                     out.write(chunk)
                     left -= len(chunk)
-            os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+            os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))
         except OSError as exc:
             raise KinectError(f"cannot rewrite the header: {exc.strerror or exc}",
                               path=path) from None

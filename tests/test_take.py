@@ -489,6 +489,18 @@ def test_update_meta_renames_body_slots_and_leaves_the_records_byte_identical(tm
     assert [p.name for p in tmp_path.iterdir()] == ["duet.ktake"]  # no temporary file left
 
 
+@pytest.mark.skipif(not hasattr(os, "symlink") or os.name != "posix", reason="needs symlinks")
+def test_update_meta_through_a_link_rewrites_the_take_it_points_to(tmp_path):
+    path = tmp_path / "take.ktake"
+    write_take(path, make_motion(frames=5))
+    link = tmp_path / "link.ktake"
+    link.symlink_to(path.name)
+    update_meta(link, title="through the link")
+    assert link.is_symlink()
+    with open_take(path) as take:
+        assert take.motion.meta["title"] == "through the link"
+
+
 def test_update_meta_moves_the_records_when_the_header_grows_past_a_page(tmp_path):
     path = tmp_path / "take.ktake"
     write_take(path, make_motion(frames=20))
