@@ -1,20 +1,24 @@
 """The capture controller: the model behind the live view and the record panel.
 
-It owns the frame source (the demo, a replayed file, later the sensor), the
-recorder and the conversion workers; views receive it and subscribe to its
-signals.  Every signal is emitted on the UI thread.
+It owns the frame source (the demo, a replayed file or the Kinect), the
+recorder, the session's takes folder and the conversion workers; views
+receive it and subscribe to its signals.  Every signal is emitted on the UI
+thread.
 
 Threads: the source thread only puts frames into a :class:`LatestFrame` and
 the recorder's queue, and calls a status listener that does nothing but emit
 a queued signal.  The recorder writes the take on its own thread.  The UI
-thread polls the latest frame at :data:`POLL_INTERVAL_MS` (frame rate,
-auto-start, auto-stop, a recorder that died) and runs the countdown.
-BVH conversion runs in a :class:`ConversionWorker`, one take at a time.
+thread polls at :data:`POLL_INTERVAL_MS`: the frame rate, the recording's
+progress, and the time rules, which live in Qt-free models
+(:class:`kinect.session.Countdown` on the monotonic clock,
+:class:`kinect.session.AutoRecord` on the frames' own clock).  BVH
+conversion runs in :func:`app.workers.conversion_worker`, one take at a time.
 
 Nothing recorded is lost: the take file is written as frames arrive (see
-:mod:`kinect.take`), a failed conversion leaves the take in place, and an
-unreadable source file leaves the current source, and any recording from
-it, running.
+:mod:`kinect.take`), a failed conversion leaves the take in place, an
+unreadable source file leaves the current source (and any recording from
+it) running, and a take not converted when the app closes is converted at
+the next start (``Settings.pending_conversions``).
 """
 
 from __future__ import annotations
@@ -26,26 +30,32 @@ import time
 import weakref
 from pathlib import Path
 
-from PySide6.QtCore import QObject, Qt, QTimer, Signal
+from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtWidgets import QApplication
 
 from app.settings import Settings
-from app.workers import ConversionWorker
+from app.workers import (Notice, Progress, WorkerBug, conversion_worker, error_line, start_worker,
+                         wait_for_workers)
 from convert.errors import DancecapError
 from convert.motion import Frame
+from convert.names import existing_bvh_files
 from kinect.buffers import LatestFrame
 from kinect.nite import open_device_source
 from kinect.recorder import Recorder
 from kinect.recordings import open_recording
 from kinect.replay import ReplaySource
+from kinect.session import AutoRecord, AutoState, Countdown
 from kinect.source import FrameSource, SourceState, SourceStatus
+from kinect.take import TAKE_SUFFIX
 
 log = logging.getLogger(__name__)
 
 POLL_INTERVAL_MS = 100
+COUNTDOWN_POLL_MS = 20  # the beeps a dancer counts along with keep to 20 ms
 FPS_WINDOW_S = 1.0
-TAKE_SUFFIX = ".ktake"
+DEMO, DEVICE = "demo", "device"
 _ENDED = (SourceState.FAILED, SourceState.FINISHED)
+TAKE_FIELDS = ("title", "dancer", "dance", "notes")
 
 
 def slugify(text: str, *, max_length: int = 40) -> str:
@@ -54,19 +64,42 @@ def slugify(text: str, *, max_length: int = 40) -> str:
     return slug or "take"
 
 
+def source_label(spec: str | None) -> str:
+    """What a source spec is called in the app: the Source box and the status bar."""
+    if spec is None:
+        return "none"
+    if spec == DEMO:
+        return "Demo (salsa duet)"
+    if spec == DEVICE:
+        return "Kinect sensor"
+    return Path(spec).name
+
+
+def bvh_files_of(take: Path) -> list[Path]:
+    """The BVH files converted from ``take`` (none for a file that is not a take)."""
+    take = Path(take)
+    return existing_bvh_files(take.parent, take.stem) if take.suffix == TAKE_SUFFIX else []
+
+
 class CaptureController(QObject):
     """Source, recording and conversion for the app; see the module docstring.
 
-    ``output_dir`` (from ``--output``) overrides ``settings.output_dir``.
-    Call :meth:`shutdown` before the window closes.
+    ``output_dir`` (from ``--output``) is the session's takes folder instead
+    of ``settings.output_dir``, until the user chooses another one
+    (:meth:`set_takes_dir`).  Call :meth:`shutdown` before the window closes.
 
-    Signals: ``status_changed(SourceStatus)``, ``source_changed(FrameSource)``,
-    ``recording_changed(bool)``, ``countdown_tick(seconds_left)`` (0 when
-    recording starts), ``countdown_cancelled()``, ``take_saved(Path)``,
+    Signals: ``status_changed(SourceStatus)``, ``source_changed(FrameSource)``
+    (:attr:`source_spec` names what plays), ``recording_changed(bool)``,
+    ``countdown_tick(seconds_left)`` (0 when recording starts),
+    ``countdown_cancelled()``, ``recording_progress(elapsed_s, frames)``
+    (10 Hz while recording: the one source of both figures),
+    ``auto_state_changed(AutoState)``, ``take_saved(Path)``,
     ``conversion_started(take Path)``, ``conversion_progress(fraction, what)``,
     ``conversion_finished(take Path, [BVH Paths])``,
-    ``conversion_cancelled(take Path)`` and ``error(message)``: one line
-    naming the file and the place, for a dialog.
+    ``conversion_cancelled(take Path)``, ``conversion_failed(take Path, message)``,
+    ``takes_dir_changed(Path)``, ``error(message)`` (one line naming the file
+    and the place, for a dialog) and ``notice(message)`` (a non-fatal
+    finding: a recovered take, a filled gap, a folder created).
     """
 
     status_changed = Signal(object)
@@ -74,20 +107,27 @@ class CaptureController(QObject):
     recording_changed = Signal(bool)
     countdown_tick = Signal(int)
     countdown_cancelled = Signal()
+    recording_progress = Signal(float, int)
+    auto_state_changed = Signal(object)
     take_saved = Signal(object)
     conversion_started = Signal(object)
     conversion_progress = Signal(float, str)
     conversion_finished = Signal(object, list)
     conversion_cancelled = Signal(object)
+    conversion_failed = Signal(object, str)
+    takes_dir_changed = Signal(object)
     error = Signal(str)
+    notice = Signal(str)
 
     # Emitted on the source thread, delivered queued on the UI thread.
     _status_arrived = Signal(object, object)
 
-    def __init__(self, settings: Settings, *, output_dir: Path | None = None, parent=None):
+    def __init__(self, settings: Settings, *, output_dir: Path | None = None, parent=None,
+                 clock=time.monotonic):
         super().__init__(parent)
         self.settings = settings
-        self._output_override = None if output_dir is None else Path(output_dir)
+        self._clock = clock
+        self._takes_dir = Path(output_dir) if output_dir is not None else settings.output_dir
         self._source: FrameSource | None = None
         self._source_spec: str | None = None
         self._listener = None
@@ -95,33 +135,81 @@ class CaptureController(QObject):
         self._recorder: Recorder | None = None
         self._last_recorder: Recorder | None = None
         self._take_path: Path | None = None
-        self._record_started = 0.0
-        self._record_elapsed_s = 0.0
-        self._take_info = {"title": "", "dancer": "", "dance": ""}
+        self._take_info = {key: "" for key in TAKE_FIELDS}
+        self._body_names: list[str] = []
         self._pending_info: dict | None = None
-        self._countdown_left = -1
-        self._worker: ConversionWorker | None = None
+        self._countdown = Countdown(clock)
+        self._auto = AutoRecord()
+        self._auto_state = AutoState.OFF
+        self._worker = None
         self._worker_take: Path | None = None
+        self._worker_outcome: tuple | None = None
         self._queued_takes: collections.deque[Path] = collections.deque()
         self._last_polled_serial = 0
         self._serials: collections.deque[tuple[float, int]] = collections.deque()
         self._measured_fps = 0.0
-        # Auto-start is armed by a frame with nobody in view, so that a manual
-        # stop with a dancer still in view does not start the next take at once.
-        self._auto_armed = False
-        self._nobody_since_s: float | None = None
         self._shut_down = False
 
         self._status_arrived.connect(self._on_status)
-        self._countdown = QTimer(self)
-        self._countdown.setInterval(1000)
-        # A coarse timer may be 5 % off; a dancer counts along with the beeps.
-        self._countdown.setTimerType(Qt.TimerType.PreciseTimer)
-        self._countdown.timeout.connect(self._count_down)
+        settings.changed.connect(self._setting_changed)
+        self._load_auto_settings()
+        self._countdown_timer = QTimer(self)
+        self._countdown_timer.setInterval(COUNTDOWN_POLL_MS)
+        self._countdown_timer.timeout.connect(self._count_down)
         self._poll_timer = QTimer(self)
         self._poll_timer.setInterval(POLL_INTERVAL_MS)
         self._poll_timer.timeout.connect(self._poll)
         self._poll_timer.start()
+
+    # -- the takes folder ---------------------------------------------------------------
+
+    @property
+    def takes_dir(self) -> Path:
+        """The session's takes folder: ``--output``, else the one in the settings.
+
+        New takes, their BVH files, the takes list and every file dialog's
+        starting folder use it.
+        """
+        return self._takes_dir
+
+    @property
+    def output_dir(self) -> Path:
+        """The same as :attr:`takes_dir` (the name ``--output`` gives it)."""
+        return self._takes_dir
+
+    def ensure_takes_dir(self) -> bool:
+        """Create the takes folder (with its parents) if it is missing; True if it was
+        created (a notice says so), False if it existed; an error if it cannot be."""
+        folder = self._takes_dir
+        if folder.is_dir():
+            return False
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            self.error.emit(error_line(exc, folder) + " (cannot create the takes folder)")
+            return False
+        self.notice.emit(f"Created the takes folder {folder}")
+        return True
+
+    def set_takes_dir(self, folder: str | Path) -> None:
+        """Use ``folder`` for takes from now on (created if missing) and keep it in the
+        settings; the ``--output`` of this session no longer applies."""
+        folder = Path(folder).expanduser()
+        if folder == self._takes_dir and folder.is_dir():
+            return
+        self._takes_dir = folder
+        self.settings.output_dir = str(folder)
+        self.ensure_takes_dir()
+        self.takes_dir_changed.emit(folder)
+
+    def _setting_changed(self, name: str) -> None:
+        if name in ("auto_start", "auto_stop_s"):
+            self._load_auto_settings()
+
+    def _load_auto_settings(self) -> None:
+        self._auto.start_enabled = self.settings.auto_start
+        self._auto.stop_after_s = self.settings.auto_stop_s
+        self._update_auto_state()
 
     # -- the source -------------------------------------------------------------------------
 
@@ -131,9 +219,13 @@ class CaptureController(QObject):
         return self._source
 
     @property
-    def output_dir(self) -> Path:
-        """``--output`` if given, else the settings' folder."""
-        return self._output_override or self.settings.output_dir
+    def source_spec(self) -> str | None:
+        """What plays: "demo", "device" or a file's path (None before the first source)."""
+        return self._source_spec
+
+    @property
+    def source_label(self) -> str:
+        return source_label(self._source_spec)
 
     def open_source(self, spec) -> None:
         """Replace the source with ``spec``: "demo", "device" or a recording's path.
@@ -143,36 +235,40 @@ class CaptureController(QObject):
         NiTE2; when it is missing, or a runtime is, the error says what to do
         and the demo replays instead.  A file that cannot be read, or a
         change of source while recording, emits ``error`` and keeps the
-        current source (and the recording) running.
+        current source (and the recording) running.  ``source_changed`` is
+        emitted when, and only when, the source changed.
         """
         if self._shut_down:
             return
         spec = str(spec)
+        if self.is_recording or self.is_counting_down:
+            self.error.emit(f"{source_label(spec)}: stop the recording before switching to "
+                            f"another source")
+            return
         source = None
-        if spec == "device":
+        if spec == DEVICE:
             try:
                 source = open_device_source()
             except DancecapError as exc:
                 self.error.emit(f"{exc}; replaying the demo instead")
-                spec = "demo"
-        if spec == "demo" and self._source_spec == "demo" and self._source is not None:
+                spec = DEMO
+        if spec == DEMO and self._source_spec == DEMO and self._source is not None:
             return
-        path = Path("Kinect")
         if source is None:
-            if spec == "demo":
+            if spec == DEMO:
                 from resources import DEMO_TAKE
                 path = DEMO_TAKE
             else:
                 path = Path(spec)
+            notices: list[str] = []
             try:
-                source = ReplaySource(open_recording(path), speed=1.0, loop=True,
-                                      name=f"replay {path.name}")
+                motion = open_recording(path, strict=False, report=notices.append)
+                source = ReplaySource(motion, speed=1.0, loop=True, name=f"replay {path.name}")
             except (DancecapError, OSError) as exc:
-                self.error.emit(_one_line(exc, path))
+                self.error.emit(error_line(exc, path))
                 return
-        if self.is_recording or self.is_counting_down:
-            self.error.emit(f"{path}: stop the recording before switching to another source")
-            return
+            for text in notices:
+                self.notice.emit(text)
         self._stop_source()
         self._source, self._source_spec = source, spec
         self._listener = _status_listener(self, source)
@@ -180,7 +276,8 @@ class CaptureController(QObject):
         source.add_status_listener(self._listener)
         self._serials.clear()
         self._measured_fps = 0.0
-        self._nobody_since_s = None
+        self._auto.reset()
+        self._update_auto_state()
         source.start()
         self.settings.last_source = spec
         self.source_changed.emit(source)
@@ -209,15 +306,30 @@ class CaptureController(QObject):
 
     @property
     def take_info(self) -> dict:
-        """Title, dancer and dance for the next take (the record panel keeps them)."""
+        """Title, dancer, dance and notes for the next take (the record panel keeps them)."""
         return dict(self._take_info)
 
     def set_take_info(self, **info: str) -> None:
-        """Set some of ``title``, ``dancer`` and ``dance`` for the next take."""
+        """Set some of ``title``, ``dancer``, ``dance`` and ``notes`` for the next take."""
         unknown = set(info) - set(self._take_info)
         if unknown:
             raise TypeError(f"unknown take fields: {', '.join(sorted(unknown))}")
         self._take_info.update({k: str(v).strip() for k, v in info.items()})
+
+    @property
+    def body_names(self) -> list[str]:
+        """The names given to the body slots for the next take ("" for unnamed)."""
+        return list(self._body_names)
+
+    def set_body_name(self, slot: int, name: str) -> None:
+        """Name body slot ``slot`` (0-based) for the next take."""
+        if slot < 0:
+            raise ValueError(f"a body slot is 0 or more, got {slot}")
+        names = self._body_names + [""] * (slot + 1 - len(self._body_names))
+        names[slot] = str(name).strip()
+        while names and not names[-1]:
+            names.pop()
+        self._body_names = names
 
     @property
     def is_recording(self) -> bool:
@@ -225,7 +337,17 @@ class CaptureController(QObject):
 
     @property
     def is_counting_down(self) -> bool:
-        return self._countdown_left >= 0
+        return self._countdown.running
+
+    @property
+    def countdown_left(self) -> int | None:
+        """The seconds the countdown shows now (None when not counting down)."""
+        return self._countdown.seconds_left
+
+    @property
+    def auto_state(self) -> AutoState:
+        """What auto-start is doing (OFF while recording or counting down)."""
+        return self._auto_state
 
     @property
     def is_converting(self) -> bool:
@@ -233,16 +355,30 @@ class CaptureController(QObject):
         return self._worker_take is not None or bool(self._queued_takes)
 
     @property
+    def converting_take(self) -> Path | None:
+        """The take being converted now."""
+        return self._worker_take
+
+    @property
+    def queued_takes(self) -> list[Path]:
+        """Takes waiting for their conversion (not the one under way)."""
+        return list(self._queued_takes)
+
+    @property
     def recording_elapsed_s(self) -> float:
-        """Wall time since the recording started (of the last one when stopped)."""
-        if self._recorder is not None:
-            return time.monotonic() - self._record_started
-        return self._record_elapsed_s
+        """Recorded time of the take being recorded (of the last one when stopped), on the
+        frames' clock and counted as a take's duration is (first frame to the end of
+        the last): the figure every view shows."""
+        recorder = self._recorder or self._last_recorder
+        if recorder is None or not recorder.frames_written:
+            return 0.0
+        return recorder.recorded_s + 1.0 / recorder.source.fps_nominal
 
     @property
     def recording_frames(self) -> int:
         """Frames written to the take so far (of the last take when stopped)."""
-        return 0 if self._last_recorder is None else self._last_recorder.frames_written
+        recorder = self._recorder or self._last_recorder
+        return 0 if recorder is None else recorder.frames_written
 
     @property
     def take_path(self) -> Path | None:
@@ -260,12 +396,13 @@ class CaptureController(QObject):
         if self._source is None:
             self.error.emit("no source to record: open the demo, a file or a sensor first")
             return
-        given = {"title": title, "dancer": dancer, "dance": dance}
+        given = {"title": title, "dancer": dancer, "dance": dance, "notes": ""}
         self._pending_info = {k: v.strip() or self._take_info[k] for k, v in given.items()}
-        self._countdown_left = self.settings.countdown_s
-        self._tick()
-        if self._countdown_left > 0:
-            self._countdown.start()
+        self._countdown.start(self.settings.countdown_s)
+        self._update_auto_state()
+        self._count_down()
+        if self._countdown.running:
+            self._countdown_timer.start()
 
     def stop_recording(self) -> None:
         """Stop the recording (or cancel the countdown); the take is then converted.
@@ -278,7 +415,7 @@ class CaptureController(QObject):
             return
         path = self._finish_recording()
         if path is not None:
-            self._queue_conversion(path)
+            self.convert_take(path)
 
     def toggle_recording(self) -> None:
         """What Ctrl+R and the record button do."""
@@ -290,33 +427,61 @@ class CaptureController(QObject):
     # -- conversion ---------------------------------------------------------------------------
 
     def convert_take(self, path: Path) -> None:
-        """Convert a take to BVH files beside it, after any conversion under way."""
-        self._queue_conversion(Path(path))
+        """Convert a take to BVH files beside it, after any conversion under way
+        (a take already waiting or being converted is not queued twice)."""
+        path = Path(path)
+        if self._shut_down or path == self._worker_take or path in self._queued_takes:
+            return
+        self._queued_takes.append(path)
+        self._save_pending()
+        if self._worker is None:
+            self._start_next_conversion()
 
     def cancel_conversion(self) -> None:
-        """Cancel the conversion under way and those waiting; the takes stay."""
+        """Cancel the conversion under way and those waiting; the takes stay (unconverted)."""
         while self._queued_takes:
             self.conversion_cancelled.emit(self._queued_takes.popleft())
         if self._worker is not None:
-            self._worker.cancel()
+            self._worker.quit()
+        self._save_pending()
+
+    def resume_pending_conversions(self) -> list[Path]:
+        """Queue the takes a previous session left unconverted (those that still exist
+        without BVH files); returns them."""
+        pending = [Path(p) for p in self.settings.pending_conversions]
+        resumed = [p for p in pending if p.is_file() and not bvh_files_of(p)]
+        for path in resumed:
+            self.convert_take(path)
+        if not resumed:
+            self.settings.pending_conversions = []
+        else:
+            self.notice.emit(f"Converting {len(resumed)} take(s) left unconverted by the last "
+                             f"session: {', '.join(p.name for p in resumed)}")
+        return resumed
 
     # -- shutting down ---------------------------------------------------------------------------
 
     def shutdown(self) -> None:
-        """Stop the countdown, the recording (kept, not converted), the
-        conversions and the source, and wait for their threads; safe to call twice."""
+        """Stop the countdown, the recording (the take is kept), the conversions
+        (those not finished are converted at the next start) and the source, and
+        wait for their threads; safe to call twice."""
         if self._shut_down:
             return
-        self._shut_down = True
         self._poll_timer.stop()
         self._cancel_countdown()
-        self._finish_recording()
+        path = self._finish_recording()
+        if path is not None:
+            self._queued_takes.append(path)
+        unfinished = ([self._worker_take] if self._worker_take is not None else []) + list(
+            self._queued_takes)
+        self.settings.pending_conversions = [str(p) for p in unfinished]
+        self._shut_down = True
         self._queued_takes.clear()
         worker = self._worker
         if worker is not None:
-            worker.cancel()
-            worker.wait()
-            self._worker_done(worker)
+            worker.quit()
+            wait_for_workers()
+            self._worker = self._worker_take = None
         self._stop_source()
 
     # -- internals: the source ------------------------------------------------------------------
@@ -338,19 +503,18 @@ class CaptureController(QObject):
             return  # from a source already replaced
         self.status_changed.emit(status)
         if status.state is SourceState.FAILED:
-            self.error.emit(f"{self._source_label()}: the source failed: {status.reason}")
+            self.error.emit(f"{self.source_label}: the source failed: {status.reason}")
         if status.state in _ENDED and self.is_recording:
             self.stop_recording()
 
-    def _source_label(self) -> str:
-        return "Kinect sensor" if self._source_spec == "device" else str(self._source_spec)
-
     def _poll(self) -> None:
-        """10 Hz on the UI thread: the frame rate, auto-start and auto-stop, the recorder."""
+        """10 Hz on the UI thread: the frame rate, the recording, auto-start and auto-stop."""
         if self._recorder is not None and self._recorder.finished.is_set():
             # The recorder ended by itself: a write failed (a full disk, say).
             self.stop_recording()
-        now = time.monotonic()
+        if self._recorder is not None:
+            self.recording_progress.emit(self.recording_elapsed_s, self.recording_frames)
+        now = self._clock()
         serial = self._latest.serial
         self._serials.append((now, serial))
         while self._serials[0][0] < now - FPS_WINDOW_S:
@@ -361,72 +525,70 @@ class CaptureController(QObject):
             return
         self._last_polled_serial = serial
         latest = self._latest.get()
-        if latest is not None:
-            self._watch_dancers(latest[0])
-
-    def _watch_dancers(self, frame: Frame) -> None:
-        anyone = frame.tracked_bodies.size > 0
-        if anyone:
-            self._nobody_since_s = None
-        elif self._nobody_since_s is None or frame.time_s < self._nobody_since_s:
-            # Measured on the frames' clock; a time going back is a seek or a new source.
-            self._nobody_since_s = frame.time_s
-        idle = not (self.is_recording or self.is_counting_down)
-        if not self.settings.auto_start or not idle:
-            self._auto_armed = False
-        elif not anyone:
-            self._auto_armed = True
-        elif self._auto_armed:
-            self._auto_armed = False
+        if latest is None:
+            return
+        frame = latest[0]
+        busy = self.is_recording or self.is_counting_down
+        decision = self._auto.observe(frame.time_s, frame.tracked_bodies.size > 0, recording=busy)
+        self._update_auto_state()
+        if decision == "start":
             self.start_recording()
-        limit_s = self.settings.auto_stop_s
-        if (self.is_recording and limit_s > 0 and self._nobody_since_s is not None
-                and frame.time_s - self._nobody_since_s >= limit_s):
+        elif decision == "stop" and self.is_recording:
             self.stop_recording()
+
+    def _update_auto_state(self) -> None:
+        busy = self.is_recording or self.is_counting_down
+        state = AutoState.OFF if busy else self._auto.state
+        if state is not self._auto_state:
+            self._auto_state = state
+            self.auto_state_changed.emit(state)
 
     # -- internals: recording ---------------------------------------------------------------------
 
-    def _tick(self) -> None:
-        left = self._countdown_left
-        if self.settings.beep:
-            QApplication.beep()
-        self.countdown_tick.emit(left)
-        if left == 0:
-            self._countdown.stop()
-            self._countdown_left = -1
-            self._begin_recording()
-
     def _count_down(self) -> None:
-        self._countdown_left -= 1
-        self._tick()
+        for left in self._countdown.poll():
+            if self.settings.beep:
+                QApplication.beep()
+            self.countdown_tick.emit(left)
+            if left == 0:
+                self._countdown_timer.stop()
+                self._begin_recording()
 
     def _cancel_countdown(self) -> None:
         if not self.is_counting_down:
             return
-        self._countdown.stop()
-        self._countdown_left = -1
+        self._countdown.cancel()
+        self._countdown_timer.stop()
         self._pending_info = None
+        self._update_auto_state()
         self.countdown_cancelled.emit()
 
     def _begin_recording(self) -> None:
         info, self._pending_info = self._pending_info or {}, None
         if self._source is None or not self._source.running:
-            self.error.emit(f"{self._source_label()}: the source is not running, nothing to record")
+            self.error.emit(f"{self.source_label}: the source is not running, nothing to record")
+            self._update_auto_state()
             return
-        folder = self.output_dir
+        folder = self._takes_dir
+        self.ensure_takes_dir()
+        meta = {k: v for k, v in info.items() if v}
+        if self._body_names:
+            meta["body_names"] = list(self._body_names)
+            meta.setdefault("dancer", ", ".join(n for n in self._body_names if n))
         try:
-            folder.mkdir(parents=True, exist_ok=True)
             path = self._new_take_path(folder, info)
-            recorder = Recorder(self._source, path, meta={k: v for k, v in info.items() if v})
+            recorder = Recorder(self._source, path, meta=meta)
             recorder.start()
         except (DancecapError, OSError) as exc:
-            self.error.emit(_one_line(exc, folder))
+            self.error.emit(error_line(exc, folder))
+            self._update_auto_state()
             return
         self._recorder = self._last_recorder = recorder
         self._take_path = path
-        self._record_started = time.monotonic()
-        self._nobody_since_s = None
+        self._auto.recording_started()
+        self._update_auto_state()
         self.recording_changed.emit(True)
+        self.recording_progress.emit(0.0, 0)
 
     @staticmethod
     def _new_take_path(folder: Path, info: dict) -> Path:
@@ -444,13 +606,14 @@ class CaptureController(QObject):
             return None
         recorder.stop()
         self._recorder = None
-        self._record_elapsed_s = time.monotonic() - self._record_started
+        self._update_auto_state()
         self.recording_changed.emit(False)
+        self.recording_progress.emit(self.recording_elapsed_s, self.recording_frames)
         if recorder.frames_written:
             self.take_saved.emit(recorder.path)
         if recorder.error is not None:
             # The frames written so far are in the take; a full disk would fail the BVH too.
-            self.error.emit(_one_line(recorder.error, recorder.path))
+            self.error.emit(error_line(recorder.error, recorder.path))
             return None
         if recorder.dropped:
             self.error.emit(f"{recorder.path}: {recorder.dropped} frames were dropped: "
@@ -462,60 +625,68 @@ class CaptureController(QObject):
 
     # -- internals: conversion ---------------------------------------------------------------------
 
-    def _queue_conversion(self, take: Path) -> None:
-        if self._shut_down:
-            return
-        self._queued_takes.append(take)
-        if self._worker is None:
-            self._start_next_conversion()
+    def _save_pending(self) -> None:
+        """Keep the unfinished conversions in the settings, in case the app dies."""
+        unfinished = ([self._worker_take] if self._worker_take is not None else []) + list(
+            self._queued_takes)
+        self.settings.pending_conversions = [str(p) for p in unfinished]
 
     def _start_next_conversion(self) -> None:
-        if not self._queued_takes:
+        if not self._queued_takes or self._shut_down:
             return
         take = self._queued_takes.popleft()
-        worker = ConversionWorker(take, take.parent, name=take.stem,
-                                  options=self.settings.conversion_options(), parent=self)
-        # Bound methods of this QObject, so that Qt queues the worker's signals to the UI thread.
-        worker.progress.connect(self.conversion_progress)
-        worker.finished_ok.connect(self._conversion_ok)
-        worker.failed.connect(self._conversion_failed)
-        worker.cancelled.connect(self._conversion_was_cancelled)
-        worker.finished.connect(self._worker_finished)
-        self._worker, self._worker_take = worker, take
+        worker = conversion_worker(take, take.parent, name=take.stem,
+                                   options=self.settings.conversion_options())
+        # Bound methods of this QObject: Qt queues the worker's signals to the UI thread.
+        worker.yielded.connect(self._conversion_yielded)
+        worker.returned.connect(self._conversion_returned)
+        worker.errored.connect(self._conversion_errored)
+        worker.aborted.connect(self._conversion_aborted)
+        worker.finished.connect(self._conversion_over)
+        self._worker, self._worker_take, self._worker_outcome = worker, take, None
         self.conversion_started.emit(take)
-        worker.start()
+        start_worker(worker)
 
-    # The result slots let go of the take before they emit, so that a view
-    # sees is_converting False with the last result.  After shutdown
-    # (take None) nobody listens any more.
+    def _conversion_yielded(self, item) -> None:
+        if isinstance(item, Progress):
+            self.conversion_progress.emit(item.fraction, item.what)
+        elif isinstance(item, Notice):
+            self.notice.emit(item.text)
 
-    def _conversion_ok(self, results: list) -> None:
-        take, self._worker_take = self._worker_take, None
-        if take is not None:
+    def _conversion_returned(self, results: list) -> None:
+        self._worker_outcome = ("ok", results)
+
+    def _conversion_errored(self, exc: Exception) -> None:
+        if isinstance(exc, WorkerBug):
+            log.error("conversion failed: %s", exc.traceback)
+        self._worker_outcome = ("failed", error_line(exc, self._worker_take))
+
+    def _conversion_aborted(self) -> None:
+        self._worker_outcome = ("cancelled",)
+
+    def _conversion_over(self) -> None:
+        """The worker's last signal: announce its outcome, then start the next one.
+
+        The take is let go of before the signal goes out, so a view sees
+        is_converting False with the last result.
+        """
+        take, outcome = self._worker_take, self._worker_outcome or ("cancelled",)
+        self._worker = self._worker_take = self._worker_outcome = None
+        if self._shut_down or take is None:
+            return
+        self._save_pending()
+        if outcome[0] == "ok":
+            results = outcome[1]
             self.conversion_finished.emit(take, [r.path for r in results])
-
-    def _conversion_failed(self, message: str) -> None:
-        take, self._worker_take = self._worker_take, None
-        if self._worker is not None and self._worker.traceback:
-            log.error("conversion failed: %s", self._worker.traceback)
-        if take is not None:
-            self.error.emit(message)
+            filled = [f"dancer {k}: {r.report.summary()}" for k, r in enumerate(results, 1)
+                      if r.report.filled_fraction > 0]
+            if filled:
+                self.notice.emit(f"{take.name}: {'; '.join(filled)}")
+        elif outcome[0] == "failed":
+            self.conversion_failed.emit(take, outcome[1])
+            self.error.emit(outcome[1])
         else:
-            log.error("conversion failed after shutdown: %s", message)
-
-    def _conversion_was_cancelled(self) -> None:
-        take, self._worker_take = self._worker_take, None
-        if take is not None:
             self.conversion_cancelled.emit(take)
-
-    def _worker_finished(self) -> None:
-        if self._worker is not None:
-            self._worker_done(self._worker)
-
-    def _worker_done(self, worker: ConversionWorker) -> None:
-        worker.wait()
-        self._worker = self._worker_take = None
-        worker.deleteLater()
         self._start_next_conversion()
 
 
@@ -536,12 +707,3 @@ def _status_listener(controller: CaptureController, source: FrameSource):
         except RuntimeError:
             pass  # the controller's C++ object is gone: the app is closing
     return listener
-
-
-def _one_line(exc: Exception, path: Path) -> str:
-    """The error's one line, naming ``path`` when the error names no file."""
-    if isinstance(exc, DancecapError):
-        return str(exc) if exc.path else f"{path}: {exc}"
-    if isinstance(exc, OSError):
-        return f"{exc.filename or path}: {exc.strerror or exc}"
-    return f"{path}: {type(exc).__name__}: {exc}"

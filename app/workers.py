@@ -1,124 +1,172 @@
-"""Background work off the UI thread: cancellable QThreads that report progress.
+"""Background work off the UI thread: superqt's ``thread_worker``, as napari uses it.
 
-Every QThread of the app derives from :class:`WorkerThread`, which registers
-it so that :func:`running_threads` can tell the test suite (and a closing
-window) which ones are still running.
+:func:`conversion_worker` runs :func:`convert.pipeline.convert_steps` (open
+the recording if given a path, then solve and write dancer by dancer) on
+Qt's global thread pool.  It is a superqt ``GeneratorWorker``: ``quit()``
+asks it to stop, which happens between two steps (a BVH file being written
+is finished first), and its signals, delivered on the UI thread, are::
 
-A worker never logs from its own thread: under Python 3.11 anything that
-calls ``threading.current_thread()`` there (``logging`` does) leaves a
-``_DummyThread`` that counts as alive forever and trips the suite's
-thread-leak check.  It hands errors to the UI thread as signals instead.
+    yielded(Progress | Notice)   progress on the way, and non-fatal findings
+    returned(list[Converted])    the BVH files written (not after quit())
+    errored(Exception)           bad input (a DancecapError) or a bug
+    aborted()                    quit() took effect
+    finished()                   always last, whatever happened
+
+:func:`error_line` turns what ``errored`` carries into the one line a user
+reads.  :class:`WorkerProgress` is the progress dialog that goes with a
+worker: it closes for good when the worker finishes, however it finishes.
+
+A worker never logs from its own thread (``logging`` calls
+``threading.current_thread()``, which leaves a ``_DummyThread`` behind for
+a pool thread); it hands everything to the UI thread as signals.
 """
 
 from __future__ import annotations
 
 import os
-import threading
 import traceback
-import weakref
+from dataclasses import dataclass
 from pathlib import Path
 
-from PySide6.QtCore import QThread, Signal
+from PySide6 import QtCore, QtWidgets
+from superqt.utils import GeneratorWorker, thread_worker
 
 from convert.errors import DancecapError
 from convert.motion import Motion
-from convert.pipeline import Cancelled, convert_to_bvh_files
+from convert.pipeline import convert_steps
 from kinect.recordings import open_recording
 
-_registry: "weakref.WeakSet[WorkerThread]" = weakref.WeakSet()
-_registry_lock = threading.Lock()
+
+@dataclass(frozen=True)
+class Progress:
+    """How far a worker got (0..1) and what it is doing."""
+
+    fraction: float
+    what: str
 
 
-def running_threads() -> list[QThread]:
-    """The app's QThreads that are running now."""
-    with _registry_lock:
-        threads = list(_registry)
-    running = []
-    for thread in threads:
-        try:
-            if thread.isRunning():
-                running.append(thread)
-        except RuntimeError:
-            pass  # its C++ object is gone, so it is not running
-    return running
+@dataclass(frozen=True)
+class Notice:
+    """A non-fatal finding, one line naming the file (a dropped torn tail, say)."""
+
+    text: str
 
 
-class WorkerThread(QThread):
-    """A QThread that registers itself for :func:`running_threads`."""
+class WorkerBug(Exception):
+    """An unexpected exception in a worker, with its traceback for the log.
 
-    def __init__(self, parent=None):
-        super().__init__(parent)
-        with _registry_lock:
-            _registry.add(self)
-
-
-class ConversionWorker(WorkerThread):
-    """Converts a motion to BVH files with :func:`convert.pipeline.convert_to_bvh_files`.
-
-    ``motion`` is a :class:`Motion`, or the path of a recording, which is then
-    opened on the worker thread.  ``out`` and ``name`` are as in the pipeline
-    (a folder and the file stem); ``options`` are its keyword options
-    (``method``, ``profile``, ``units``, ``fps``, ``rotation_order``).
-    Existing files are never replaced.
-
-    Exactly one of the result signals is emitted, from the worker thread:
-    ``finished_ok(list[Converted])`` (each with its ``.path``),
-    ``failed(message)`` (one line naming the file and the place) or
-    ``cancelled()``.  ``progress(fraction 0..1, what)`` reports on the way.
-    After an unexpected exception (a bug, not bad input) :attr:`traceback`
-    holds its traceback for the UI thread to log.
+    superqt's worker treats a RuntimeError from the work as "the worker was
+    deleted" and then emits neither ``errored`` nor ``finished``: every
+    exception that is not bad input is wrapped in this, so a progress dialog
+    always hears the end.
     """
 
-    progress = Signal(float, str)
-    finished_ok = Signal(list)
-    failed = Signal(str)
-    cancelled = Signal()
+    def __init__(self, exc: BaseException):
+        self.original = exc
+        self.traceback = "".join(traceback.format_exception(exc))
+        super().__init__(f"{type(exc).__name__}: {exc}")
 
-    def __init__(self, motion: Motion | str | os.PathLike, out: str | os.PathLike, *, name: str,
-                 options: dict, parent=None):
-        super().__init__(parent)
-        self.motion = motion if isinstance(motion, Motion) else Path(motion)
-        self.out = Path(out)
-        self.name = name
-        self.options = dict(options)
-        self.traceback: str | None = None
-        self._cancel = threading.Event()
 
-    def cancel(self) -> None:
-        """Ask the conversion to stop at its next step; safe from any thread.
+# Errors go to whoever connects errored (without ignore_errors superqt re-raises them on
+# the UI thread, out of an event handler).
+@thread_worker(start_thread=False, ignore_errors=True)
+def _convert(recording, out: Path, name: str, options: dict, overwrite: bool):
+    try:
+        motion = recording
+        if not isinstance(motion, Motion):
+            yield Progress(0.0, f"reading {Path(recording).name}")
+            notices: list[str] = []
+            motion = open_recording(recording, report=notices.append)
+            for text in notices:
+                yield Notice(text)
+        steps = convert_steps(motion, out, name=name, overwrite=overwrite, **options)
+        while True:
+            try:
+                fraction, what = next(steps)
+            except StopIteration as done:
+                return done.value
+            yield Progress(fraction, what)
+    except DancecapError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
+        raise WorkerBug(exc) from exc
 
-        A BVH file being written is finished first, so no half file is left.
-        """
-        self._cancel.set()
 
-    @property
-    def is_cancelled(self) -> bool:
-        return self._cancel.is_set()
+def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathLike, *, name: str,
+                      options: dict, overwrite: bool = False) -> GeneratorWorker:
+    """A worker (not started) converting ``recording`` to BVH files in folder ``out``.
 
-    def run(self) -> None:
-        try:
-            motion = self.motion
-            if not isinstance(motion, Motion):
-                self.progress.emit(0.0, f"reading {motion.name}")
-                motion = open_recording(motion)
-            if self._cancel.is_set():
-                raise Cancelled()
-            results = convert_to_bvh_files(motion, self.out, name=self.name, overwrite=False,
-                                           progress=self.progress.emit, cancel=self._cancel,
-                                           **self.options)
-        except Cancelled:
-            self.cancelled.emit()
-        except DancecapError as exc:
-            self.failed.emit(self._locate(exc))
-        except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not kill the thread
-            self.traceback = traceback.format_exc()
-            self.failed.emit(f"{self._label()}: converting failed: {type(exc).__name__}: {exc}")
-        else:
-            self.finished_ok.emit(results)
+    ``recording`` is a Motion, or the path of a recording, opened on the
+    worker's thread (its non-fatal findings are yielded as Notice).
+    ``name`` is the files' stem, ``options`` the pipeline's keyword options
+    (method, profile, units, fps, rotation_order); existing files are
+    replaced only with ``overwrite``.
+    """
+    if not isinstance(recording, Motion):
+        recording = Path(recording)
+    return _convert(recording, Path(out), name, dict(options), overwrite)
 
-    def _label(self) -> str:
-        return str(self.motion) if isinstance(self.motion, Path) else str(self.out / self.name)
 
-    def _locate(self, exc: DancecapError) -> str:
-        """The error's one line, naming the input when the error names no file."""
-        return str(exc) if exc.path else f"{self._label()}: {exc}"
+def start_worker(worker: GeneratorWorker) -> None:
+    """Start ``worker`` on Qt's global thread pool now.
+
+    superqt's own ``start()`` defers to the next pass of the event loop when
+    called from the UI thread, so a worker asked to quit right after could
+    still begin after its owner stopped waiting; started here, it is in the
+    pool at once and :func:`wait_for_workers` covers it.
+    """
+    QtCore.QThreadPool.globalInstance().start(worker)
+
+
+def wait_for_workers(timeout_ms: int = -1) -> bool:
+    """Wait for every worker in the pool to end (-1: as long as it takes); True if they did."""
+    return QtCore.QThreadPool.globalInstance().waitForDone(timeout_ms)
+
+
+def error_line(exc: BaseException, label: str | os.PathLike) -> str:
+    """The one line for a worker's ``errored`` exception; ``label`` names the input
+    when the error names no file."""
+    if isinstance(exc, DancecapError):
+        return str(exc) if exc.path else f"{label}: {exc}"
+    if isinstance(exc, OSError):
+        return f"{exc.filename or label}: {exc.strerror or exc}"
+    return f"{label}: failed: {exc}"
+
+
+class WorkerProgress(QtWidgets.QProgressDialog):
+    """A window-modal progress dialog for ``worker``; Cancel asks it to quit.
+
+    It follows the worker's Progress and closes, for good, on its
+    ``finished``: whatever happened (a result, an error, a cancel), no
+    empty dialog is ever left on screen.  (A QProgressDialog shows itself
+    from a timer; closed but not reset, that timer can bring it back inside
+    the next message box.)
+    """
+
+    def __init__(self, worker: GeneratorWorker, title: str, label: str, parent=None):
+        super().__init__(label, "Cancel", 0, 1000, parent)
+        self.setWindowTitle(title)
+        self.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
+        self.setAutoClose(False)
+        self.setAutoReset(False)
+        self._worker = worker
+        self.canceled.connect(worker.quit)
+        worker.yielded.connect(self._yielded)
+        worker.finished.connect(self.done_with_worker)
+        self.show()
+
+    def _yielded(self, item) -> None:
+        if isinstance(item, Progress) and self._worker is not None:
+            self.setLabelText(item.what)
+            self.setValue(int(round(1000 * item.fraction)))
+
+    def done_with_worker(self) -> None:
+        """Close for good (also safe to call twice)."""
+        if self._worker is None:
+            return
+        self._worker = None
+        self.canceled.disconnect()
+        self.reset()  # stops the show timer
+        self.hide()
+        self.deleteLater()
+

@@ -73,18 +73,36 @@ def no_thread_leak():
 
 
 @pytest.fixture(autouse=True)
-def no_qthread_leak():
-    """Every test must stop the QThreads it starts (the app's register in app.workers).
+def no_qthread_leak(monkeypatch):
+    """Every test must stop the Qt threads it starts (after napari's dangling-thread checks).
 
-    A thread whose work is done may take a moment to end after its last
-    signal, so each gets a second before it counts as leaked.
+    Every ``QThread.start()`` during the test is recorded, and Qt's global
+    thread pool (where the app's workers run) must be idle at the end.  A
+    thread whose work is done may take a moment to end after its last signal,
+    so each gets a few seconds before it counts as leaked.
     """
     try:
-        from app.workers import running_threads
-    except ImportError:  # no PySide6: there are no QThreads to leak
+        from PySide6 import QtCore
+    except ImportError:  # no PySide6: there are no Qt threads to leak
         yield
         return
-    before = set(running_threads())
+    started = []
+    original_start = QtCore.QThread.start
+
+    def recording_start(self, *args, **kwargs):
+        started.append(self)
+        return original_start(self, *args, **kwargs)
+
+    monkeypatch.setattr(QtCore.QThread, "start", recording_start)
     yield
-    leaked = [t for t in running_threads() if t not in before and not t.wait(1000)]
+    leaked = [t for t in started if _running(t) and not t.wait(3000)]
     assert not leaked, f"QThreads left running: {leaked}"
+    pool = QtCore.QThreadPool.globalInstance()
+    assert pool.waitForDone(5000), f"{pool.activeThreadCount()} thread-pool workers left running"
+
+
+def _running(thread) -> bool:
+    try:
+        return thread.isRunning()
+    except RuntimeError:  # its C++ object is gone, so it is not running
+        return False

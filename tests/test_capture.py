@@ -11,8 +11,10 @@ import pytest
 pytest.importorskip("PySide6")
 pytest.importorskip("pytestqt")
 
-from app.capture import CaptureController, slugify  # noqa: E402
-from app.workers import ConversionWorker, running_threads  # noqa: E402
+from app.capture import CaptureController, bvh_files_of, slugify  # noqa: E402
+from PySide6.QtCore import QThreadPool  # noqa: E402
+
+from app.workers import Progress, conversion_worker, start_worker  # noqa: E402
 from convert.bvh import read_bvh  # noqa: E402
 from convert.motion import Motion  # noqa: E402
 from kinect.recordings import open_recording  # noqa: E402
@@ -127,8 +129,9 @@ def test_auto_start_records_when_a_dancer_appears(qtbot, controller, settings, t
     with open_take(controller.take_path) as take:
         first_time_s = take.motion.times_s[0]
         assert take.motion.frame(0).tracked_bodies.size == 2
-    # Started within two polls (0.1 s each) of the first frame with dancers.
-    assert motion.times_s[45] <= first_time_s <= motion.times_s[45] + 0.25
+    # Started on a frame with dancers, soon after the first (the exact rule is
+    # kinect.session.AutoRecord's, tested on a fake clock; this is the wiring).
+    assert motion.times_s[45] <= first_time_s <= motion.times_s[45] + 3.0
 
 
 def test_auto_start_waits_for_nobody_before_it_arms(qtbot, controller, settings):
@@ -154,7 +157,7 @@ def test_auto_stop_after_seconds_with_nobody_in_view(qtbot, controller, settings
     with open_take(controller.take_path) as take:
         times_s = np.asarray(take.motion.times_s)
     nobody_s = times_s[-1] - motion.times_s[30]
-    assert 1.0 <= nobody_s <= 1.0 + 0.25
+    assert 1.0 <= nobody_s <= 1.0 + 3.0
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         pass
 
@@ -245,48 +248,141 @@ def test_cancel_conversion_keeps_the_take_and_writes_no_bvh(qtbot, controller):
     assert not list(take_path.parent.glob("*.bvh"))
 
 
-def test_conversion_worker_cancelled_before_it_starts(qtbot, tmp_path):
-    worker = ConversionWorker(DEMO_TAKE, tmp_path, name="demo", options={})
-    worker.cancel()
-    with qtbot.waitSignal(worker.cancelled, timeout=TIMEOUT_MS):
-        worker.start()
-    worker.wait()
+def pool_idle() -> bool:
+    return QThreadPool.globalInstance().activeThreadCount() == 0
+
+
+def test_conversion_worker_asked_to_quit_before_it_runs_writes_nothing(qtbot, tmp_path):
+    worker = conversion_worker(DEMO_TAKE, tmp_path, name="demo", options={})
+    worker.quit()
+    with qtbot.waitSignal(worker.finished, timeout=TIMEOUT_MS):
+        with qtbot.waitSignal(worker.aborted, timeout=TIMEOUT_MS):
+            start_worker(worker)
     assert not list(tmp_path.iterdir())
 
 
 def test_conversion_worker_reports_progress_and_results(qtbot, tmp_path):
-    worker = ConversionWorker(open_recording(DEMO_TAKE), tmp_path, name="demo",
-                              options=dict(method="exact", profile="kinect", units="m"))
+    worker = conversion_worker(open_recording(DEMO_TAKE), tmp_path, name="demo",
+                               options=dict(method="exact", profile="kinect", units="m"))
     progress = []
-    worker.progress.connect(lambda fraction, what: progress.append(fraction))
-    with qtbot.waitSignal(worker.finished_ok, timeout=TIMEOUT_MS) as done:
-        worker.start()
-        assert worker in running_threads()
-    worker.wait()
-    assert worker not in running_threads()
+    worker.yielded.connect(lambda item: progress.append(item.fraction)
+                           if isinstance(item, Progress) else None)
+    with qtbot.waitSignal(worker.finished, timeout=TIMEOUT_MS):
+        with qtbot.waitSignal(worker.returned, timeout=TIMEOUT_MS) as done:
+            start_worker(worker)
     assert [r.path.name for r in done.args[0]] == ["demo_dancer1.bvh", "demo_dancer2.bvh"]
     assert progress[-1] == 1.0 and progress == sorted(progress)
 
 
-def test_shutdown_stops_everything_and_keeps_the_take(qtbot, controller):
+def test_a_bug_in_a_worker_is_reported_and_still_finishes(qtbot, tmp_path, monkeypatch):
+    # superqt swallows a RuntimeError from the work (no errored, no finished): wrapped, it is not.
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+        yield
+
+    monkeypatch.setattr("app.workers.convert_steps", broken)
+    worker = conversion_worker(open_recording(DEMO_TAKE), tmp_path, name="demo", options={})
+    with qtbot.waitSignal(worker.finished, timeout=TIMEOUT_MS):
+        with qtbot.waitSignal(worker.errored, timeout=TIMEOUT_MS) as errored:
+            start_worker(worker)
+    from app.workers import error_line
+    assert error_line(errored.args[0], "demo") == "demo: failed: RuntimeError: boom"
+
+
+def test_shutdown_stops_everything_and_keeps_the_take(qtbot, controller, settings):
     controller.open_source("demo")
     record_for(qtbot, controller, 10)
     source = controller.source
     controller.shutdown()
     assert not source.running and not controller.is_recording
-    assert running_threads() == []
+    assert pool_idle()
     assert open_take(controller.take_path).frames == controller.recording_frames >= 10
+    # Not converted: it will be at the next start.
+    assert settings.pending_conversions == [str(controller.take_path)]
     controller.shutdown()
 
 
-def test_shutdown_during_a_conversion_cancels_and_waits_for_it(qtbot, controller):
+def test_shutdown_during_a_conversion_cancels_and_waits_for_it(qtbot, controller, settings):
     controller.open_source("demo")
     record_for(qtbot, controller, 10)
     controller.stop_recording()
     assert controller.is_converting
     controller.shutdown()
-    assert running_threads() == [] and not controller.is_converting
+    assert pool_idle() and not controller.is_converting
     assert controller.take_path.is_file()
+    assert settings.pending_conversions == [str(controller.take_path)]
+
+
+def test_the_next_start_converts_what_the_last_session_left(qtbot, settings, tmp_path):
+    first = CaptureController(settings, output_dir=tmp_path / "takes")
+    first.open_source("demo")
+    record_for(qtbot, first, 10)
+    take = first.take_path
+    first.shutdown()
+    assert not bvh_files_of(take)
+    second = CaptureController(settings, output_dir=tmp_path / "takes")
+    try:
+        with qtbot.waitSignal(second.conversion_finished, timeout=TIMEOUT_MS) as done:
+            with qtbot.waitSignal(second.notice, timeout=1000) as notice:
+                assert second.resume_pending_conversions() == [take]
+        assert take.name in notice.args[0] and "last session" in notice.args[0]
+        assert done.args[0] == take and len(done.args[1]) == 2
+        qtbot.waitUntil(lambda: settings.pending_conversions == [], timeout=2000)
+        assert second.resume_pending_conversions() == []
+    finally:
+        second.shutdown()
+
+
+def test_a_missing_takes_folder_is_created_with_its_parents(qtbot, settings, tmp_path):
+    folder = tmp_path / "new" / "deep" / "takes"
+    c = CaptureController(settings, output_dir=folder)
+    try:
+        assert c.takes_dir == folder and not folder.exists()
+        with qtbot.waitSignal(c.notice, timeout=1000) as notice:
+            assert c.ensure_takes_dir() is True
+        assert folder.is_dir() and str(folder) in notice.args[0]
+        assert c.ensure_takes_dir() is False
+        other = tmp_path / "chosen" / "later"
+        with qtbot.waitSignal(c.takes_dir_changed, timeout=1000):
+            c.set_takes_dir(other)
+        assert c.takes_dir == other and other.is_dir() and settings.output_dir == other
+    finally:
+        c.shutdown()
+
+
+def test_elapsed_and_frames_come_from_one_place(qtbot, controller):
+    controller.open_source("demo")
+    seen = []
+    controller.recording_progress.connect(lambda s, n: seen.append((s, n)))
+    record_for(qtbot, controller, 20)
+    qtbot.waitUntil(lambda: len(seen) >= 3, timeout=5000)
+    controller.stop_recording()
+    elapsed_s, frames = seen[-1]
+    assert (elapsed_s, frames) == (controller.recording_elapsed_s, controller.recording_frames)
+    with open_take(controller.take_path) as take:
+        # The elapsed time is the take's duration, first frame to the end of the last.
+        assert frames == take.frames and elapsed_s == pytest.approx(take.motion.duration_s)
+
+
+def test_body_names_go_into_the_take(qtbot, controller):
+    controller.open_source("demo")
+    controller.set_body_name(1, " Luis ")
+    controller.set_body_name(0, "Ana")
+    record_for(qtbot, controller, 5)
+    controller.stop_recording()
+    with open_take(controller.take_path) as take:
+        meta = take.motion.meta
+    assert meta["body_names"] == ["Ana", "Luis"] and meta["dancer"] == "Ana, Luis"
+
+
+def test_source_spec_names_what_actually_plays(qtbot, controller, tmp_path):
+    controller.open_source("device")  # no Kinect here: the demo plays
+    assert controller.source_spec == "demo" and controller.source_label == "Demo (salsa duet)"
+    write_take(tmp_path / "other.ktake", demo_with_empty_frames(slice(0, 0)))
+    controller.open_source(tmp_path / "other.ktake")
+    assert controller.source_label == "other.ktake"
+    controller.open_source(tmp_path / "missing.ktake")
+    assert controller.source_label == "other.ktake"
 
 
 def test_take_names_are_slugs_and_never_collide(tmp_path):
