@@ -3,56 +3,42 @@
 It subscribes to the controller's signals and reads its state; it never
 touches the source or the recorder.  Shortcuts (Ctrl+R) belong to the main
 window, which calls the same :meth:`CaptureController.toggle_recording`.
+
+The button reads from across the room: "● Record" (dark), "■ Cancel
+countdown" (amber), "■ Stop" (red); the line under it says when auto-start
+is armed or waiting for the floor to clear.
 """
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
-from PySide6.QtCore import Qt, QTimer, Signal
+from PySide6.QtCore import Qt
 from PySide6.QtGui import QFont
 from PySide6.QtWidgets import (QCheckBox, QDoubleSpinBox, QFormLayout, QHBoxLayout, QLabel,
-                               QLineEdit, QProgressBar, QPushButton, QTreeWidget, QTreeWidgetItem,
-                               QVBoxLayout, QWidget)
+                               QLineEdit, QProgressBar, QPushButton, QSizePolicy, QVBoxLayout,
+                               QWidget)
 
-from app.capture import TAKE_SUFFIX, CaptureController
+from app.capture import CaptureController
+from app.palette import body_hex
 from app.settings import MAX_AUTO_STOP_S, Settings
+from app.text import format_clock
+from kinect.session import AutoState
 
-REFRESH_INTERVAL_MS = 100
 DEFAULT_AUTO_STOP_S = 5.0
-_IDLE_STYLE = "QPushButton { font-size: 20px; font-weight: bold; padding: 14px; }"
-_RECORDING_STYLE = ("QPushButton { font-size: 20px; font-weight: bold; padding: 14px; "
-                    "background-color: #c62828; color: white; }")
-_PATH_ROLE = Qt.ItemDataRole.UserRole
-
-
-def format_elapsed(seconds: float) -> str:
-    """``mm:ss.s``, e.g. 83.25 s -> ``01:23.2``."""
-    minutes, rest = divmod(max(seconds, 0.0), 60.0)
-    return f"{int(minutes):02d}:{rest:04.1f}"
-
-
-def bvh_files_of(take: Path) -> list[Path]:
-    """The BVH files converted from ``take``: ``stem.bvh`` or ``stem_dancerK.bvh``."""
-    if take.suffix != ".ktake":
-        return []
-    single = take.with_suffix(".bvh")
-    if single.exists():
-        return [single]
-    found = [p for p in take.parent.glob(f"{take.stem}_dancer*.bvh")
-             if p.stem[len(take.stem) + len("_dancer"):].isdigit()]
-    return sorted(found, key=lambda p: int(p.stem[len(take.stem) + len("_dancer"):]))
+NAMED_SLOTS = 2  # body slots with a name field before the source shows more dancers
+_BUTTON = "QPushButton {{ font-size: 20px; font-weight: bold; padding: 14px; {} }}"
+IDLE_STYLE = _BUTTON.format("")
+ARMED_STYLE = _BUTTON.format("border: 3px solid #e69f00;")
+COUNTDOWN_STYLE = _BUTTON.format("background-color: #e69f00; color: black;")
+RECORDING_STYLE = _BUTTON.format("background-color: #c62828; color: white;")
+AUTO_TEXT = {AutoState.OFF: "",
+             AutoState.WAITING_CLEAR: "Auto-start: waiting until nobody is in view, then armed",
+             AutoState.ARMED: "Auto-start ARMED: recording starts when a dancer appears"}
 
 
 class RecordPanel(QWidget):
-    """Record/stop button, countdown, take fields, auto-start/stop, conversion and takes.
-
-    ``take_activated(Path)`` is emitted for a take double-clicked in the list
-    (or one of its BVH files: the take is what the review opens).
-    """
-
-    take_activated = Signal(object)
+    """Record/stop button, countdown, take fields, dancer names, auto-start/stop, conversion."""
 
     def __init__(self, controller: CaptureController, settings: Settings, parent=None):
         super().__init__(parent)
@@ -63,6 +49,9 @@ class RecordPanel(QWidget):
         self.record_button.setMinimumHeight(64)
         self.record_button.setToolTip("Start or stop recording (Ctrl+R)")
         self.record_button.clicked.connect(controller.toggle_recording)
+        self.auto_label = QLabel()
+        self.auto_label.setWordWrap(True)
+        self.auto_label.setStyleSheet("color: #e69f00; font-weight: bold;")
         self.countdown_label = QLabel()
         self.countdown_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         big = QFont(self.countdown_label.font())
@@ -70,7 +59,7 @@ class RecordPanel(QWidget):
         big.setBold(True)
         self.countdown_label.setFont(big)
         self.countdown_label.hide()
-        self.elapsed_label = QLabel(format_elapsed(0.0))
+        self.elapsed_label = QLabel(format_clock(0.0))
         mono = QFont("monospace")
         mono.setStyleHint(QFont.StyleHint.Monospace)
         mono.setPointSize(14)
@@ -78,14 +67,20 @@ class RecordPanel(QWidget):
         self.frames_label = QLabel("0 frames")
 
         self.title_edit = QLineEdit()
-        self.dancer_edit = QLineEdit()
         self.dance_edit = QLineEdit()
+        self.notes_edit = QLineEdit()
         for edit, key, hint in ((self.title_edit, "title", "e.g. Salsa basic, take 3"),
-                                (self.dancer_edit, "dancer", "who dances"),
-                                (self.dance_edit, "dance", "e.g. salsa")):
+                                (self.dance_edit, "dance", "e.g. salsa"),
+                                (self.notes_edit, "notes", "anything worth keeping")):
             edit.setPlaceholderText(hint)
             edit.setText(controller.take_info[key])
             edit.textChanged.connect(lambda text, key=key: controller.set_take_info(**{key: text}))
+        self._fields = QFormLayout()
+        self._fields.addRow("Title", self.title_edit)
+        self._fields.addRow("Dance", self.dance_edit)
+        self._fields.addRow("Notes", self.notes_edit)
+        self.name_edits: list[QLineEdit] = []
+        self._ensure_name_fields(NAMED_SLOTS)
 
         self.auto_start_box = QCheckBox("Auto-start when a dancer appears")
         self.auto_start_box.toggled.connect(self._auto_start_toggled)
@@ -101,8 +96,10 @@ class RecordPanel(QWidget):
         self.progress_bar = QProgressBar()
         self.progress_bar.setRange(0, 1000)
         self.progress_label = QLabel()
+        self.progress_label.setWordWrap(True)
         self.cancel_button = QPushButton("Cancel")
-        self.cancel_button.setToolTip("Stop converting; the take is kept")
+        self.cancel_button.setToolTip("Stop converting; the take is kept (Convert it later from "
+                                      "the takes list)")
         self.cancel_button.clicked.connect(controller.cancel_conversion)
         self.conversion_row = QWidget()
         row = QHBoxLayout(self.conversion_row)
@@ -111,19 +108,10 @@ class RecordPanel(QWidget):
         row.addWidget(self.cancel_button)
         self.conversion_row.hide()
         self.progress_label.hide()
-
-        self.takes_list = QTreeWidget()
-        self.takes_list.setHeaderLabels(["Take", "Recorded"])
-        self.takes_list.setRootIsDecorated(True)
-        self.takes_list.itemDoubleClicked.connect(self._item_activated)
         self.folder_label = QLabel()
         self.folder_label.setWordWrap(True)
         self.folder_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
 
-        fields = QFormLayout()
-        fields.addRow("Title", self.title_edit)
-        fields.addRow("Dancer", self.dancer_edit)
-        fields.addRow("Dance", self.dance_edit)
         counters = QHBoxLayout()
         counters.addWidget(self.elapsed_label)
         counters.addStretch(1)
@@ -133,34 +121,55 @@ class RecordPanel(QWidget):
         auto_stop.addWidget(self.auto_stop_spin, 1)
         layout = QVBoxLayout(self)
         layout.addWidget(self.record_button)
+        layout.addWidget(self.auto_label)
         layout.addWidget(self.countdown_label)
         layout.addLayout(counters)
-        layout.addLayout(fields)
+        layout.addLayout(self._fields)
         layout.addWidget(self.auto_start_box)
         layout.addLayout(auto_stop)
         layout.addWidget(self.progress_label)
         layout.addWidget(self.conversion_row)
-        layout.addWidget(QLabel("Takes"))
-        layout.addWidget(self.takes_list, 1)
+        layout.addStretch(1)
         layout.addWidget(self.folder_label)
-
-        self._timer = QTimer(self)
-        self._timer.setInterval(REFRESH_INTERVAL_MS)
-        self._timer.timeout.connect(self._update_counters)
+        # The panel gives way before the 3D views do.
+        self.setSizePolicy(QSizePolicy.Policy.Preferred, QSizePolicy.Policy.Preferred)
+        self.setMinimumWidth(200)
 
         controller.recording_changed.connect(self._update_state)
         controller.countdown_tick.connect(self._show_countdown)
         controller.countdown_cancelled.connect(self._update_state)
-        controller.take_saved.connect(self.refresh_takes)
+        controller.auto_state_changed.connect(self._update_state)
+        controller.recording_progress.connect(self._show_progress)
         controller.conversion_started.connect(self._conversion_started)
         controller.conversion_progress.connect(self._conversion_progress)
         controller.conversion_finished.connect(self._conversion_ended)
         controller.conversion_cancelled.connect(self._conversion_ended)
-        controller.error.connect(self._conversion_ended)
+        controller.conversion_failed.connect(self._conversion_ended)
+        controller.takes_dir_changed.connect(self._show_folder)
+        controller.source_changed.connect(self._source_changed)
         settings.changed.connect(self._setting_changed)
         self._load_auto_settings()
+        self._show_folder()
         self._update_state()
-        self.refresh_takes()
+
+    # -- dancer names ------------------------------------------------------------------------
+
+    def _ensure_name_fields(self, count: int) -> None:
+        """One name field per body slot, up to ``count``, each with its slot's colour."""
+        while len(self.name_edits) < count:
+            slot = len(self.name_edits)
+            edit = QLineEdit()
+            edit.setPlaceholderText(f"Dancer {slot + 1}'s name")
+            names = self.controller.body_names
+            edit.setText(names[slot] if slot < len(names) else "")
+            edit.textChanged.connect(lambda text, slot=slot: self.controller.set_body_name(slot, text))
+            label = QLabel(f'<b style="color:{body_hex(slot)}">●</b> Dancer {slot + 1}')
+            label.setToolTip(f"Dancer {slot + 1} is drawn in this colour in every view")
+            self._fields.addRow(label, edit)
+            self.name_edits.append(edit)
+
+    def _source_changed(self, source) -> None:
+        self._ensure_name_fields(min(max(source.max_bodies, NAMED_SLOTS), 6))
 
     # -- recording state ------------------------------------------------------------------------
 
@@ -168,28 +177,30 @@ class RecordPanel(QWidget):
         c = self.controller
         recording, counting = c.is_recording, c.is_counting_down
         if recording:
-            self.record_button.setText("■  Stop")
+            text, style = "■  Stop", RECORDING_STYLE
         elif counting:
-            self.record_button.setText("■  Cancel countdown")
+            text, style = "■  Cancel countdown", COUNTDOWN_STYLE
+        elif c.auto_state is AutoState.ARMED:
+            text, style = "●  Record (auto-start armed)", ARMED_STYLE
         else:
-            self.record_button.setText("●  Record")
-        self.record_button.setStyleSheet(_RECORDING_STYLE if recording or counting else _IDLE_STYLE)
+            text, style = "●  Record", IDLE_STYLE
+        self.record_button.setText(text)
+        self.record_button.setStyleSheet(style)
+        auto = AUTO_TEXT[c.auto_state]
+        self.auto_label.setText(auto)
+        self.auto_label.setVisible(bool(auto))
         self.countdown_label.setVisible(counting)
-        if recording:
-            self._timer.start()
-        else:
-            self._timer.stop()
-        self._update_counters()
+        if counting and c.countdown_left is not None:
+            self.countdown_label.setText(str(c.countdown_left))
 
     def _show_countdown(self, seconds_left: int) -> None:
         self.countdown_label.setText(str(seconds_left))
         self._update_state()
         self.countdown_label.setVisible(seconds_left > 0)
 
-    def _update_counters(self) -> None:
-        c = self.controller
-        self.elapsed_label.setText(format_elapsed(c.recording_elapsed_s))
-        self.frames_label.setText(f"{c.recording_frames} frames")
+    def _show_progress(self, elapsed_s: float, frames: int) -> None:
+        self.elapsed_label.setText(format_clock(elapsed_s))
+        self.frames_label.setText(f"{frames} frames")
 
     # -- auto-start and auto-stop ----------------------------------------------------------------
 
@@ -213,14 +224,17 @@ class RecordPanel(QWidget):
     def _setting_changed(self, name: str) -> None:
         if name in ("auto_start", "auto_stop_s"):
             self._load_auto_settings()
-        elif name == "output_dir":
-            self.refresh_takes()
+
+    def _show_folder(self, *_) -> None:
+        self.folder_label.setText(f"Takes folder: {self.controller.takes_dir}")
 
     # -- conversion ---------------------------------------------------------------------------------
 
     def _conversion_started(self, take: Path) -> None:
         self.progress_bar.setValue(0)
-        self.progress_label.setText(f"Converting {Path(take).name}…")
+        waiting = len(self.controller.queued_takes)
+        more = f" ({waiting} more waiting)" if waiting else ""
+        self.progress_label.setText(f"Converting {Path(take).name}…{more}")
         self.progress_label.show()
         self.conversion_row.show()
 
@@ -233,31 +247,3 @@ class RecordPanel(QWidget):
             return
         self.conversion_row.hide()
         self.progress_label.hide()
-        self.refresh_takes()
-
-    # -- the takes list -----------------------------------------------------------------------------
-
-    def refresh_takes(self, *_) -> None:
-        """List the takes in the output folder, newest first, each with its BVH files."""
-        folder = self.controller.output_dir
-        self.folder_label.setText(f"Folder: {folder}")
-        self.takes_list.clear()
-        try:
-            takes = [(p.stat().st_mtime, p) for p in folder.glob(f"*{TAKE_SUFFIX}") if p.is_file()]
-        except OSError:
-            takes = []  # a folder not created yet, or unreadable: nothing to list
-        for mtime, take in sorted(takes, key=lambda t: (t[0], t[1].name), reverse=True):
-            item = QTreeWidgetItem([take.name, time.strftime("%Y-%m-%d %H:%M", time.localtime(mtime))])
-            item.setData(0, _PATH_ROLE, take)
-            item.setToolTip(0, str(take))
-            for bvh in bvh_files_of(take):
-                child = QTreeWidgetItem([bvh.name, ""])
-                child.setData(0, _PATH_ROLE, take)
-                child.setToolTip(0, str(bvh))
-                item.addChild(child)
-            self.takes_list.addTopLevelItem(item)
-            item.setExpanded(True)
-        self.takes_list.resizeColumnToContents(0)
-
-    def _item_activated(self, item: QTreeWidgetItem, _column: int) -> None:
-        self.take_activated.emit(item.data(0, _PATH_ROLE))

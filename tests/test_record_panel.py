@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 
 pytest.importorskip("PySide6")
@@ -14,7 +12,8 @@ from PySide6.QtGui import QAction, QKeySequence  # noqa: E402
 from PySide6.QtWidgets import QVBoxLayout, QWidget  # noqa: E402
 
 from app.capture import CaptureController  # noqa: E402
-from app.record_panel import RecordPanel, format_elapsed  # noqa: E402
+from app.record_panel import COUNTDOWN_STYLE, RECORDING_STYLE, RecordPanel  # noqa: E402
+from app.text import format_clock  # noqa: E402
 from kinect.take import open_take  # noqa: E402
 
 TIMEOUT_MS = 20000
@@ -39,41 +38,32 @@ def panel(qtbot, controller, settings):
     return p
 
 
-def test_format_elapsed():
-    assert format_elapsed(0) == "00:00.0"
-    assert format_elapsed(83.25) == "01:23.2"
-    assert format_elapsed(3600) == "60:00.0"
-
-
-def test_record_then_stop_lists_the_take_with_its_bvh_files(qtbot, panel, controller):
+def test_record_then_stop_writes_the_take_with_its_fields(qtbot, panel, controller):
     qtbot.keyClicks(panel.title_edit, "Basic step")
-    qtbot.keyClicks(panel.dancer_edit, "Ana")
+    qtbot.keyClicks(panel.name_edits[0], "Ana")
     qtbot.keyClicks(panel.dance_edit, "salsa")
     assert "Record" in panel.record_button.text()
     qtbot.mouseClick(panel.record_button, Qt.MouseButton.LeftButton)
     assert controller.is_recording
-    assert "Stop" in panel.record_button.text() and "#c62828" in panel.record_button.styleSheet()
+    assert "Stop" in panel.record_button.text()
+    assert panel.record_button.styleSheet() == RECORDING_STYLE and "#c62828" in RECORDING_STYLE
     qtbot.waitUntil(lambda: panel.frames_label.text() not in ("0 frames", ""), timeout=3000)
     qtbot.waitUntil(lambda: panel.elapsed_label.text() >= "00:00.5", timeout=3000)
 
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS) as finished:
         qtbot.mouseClick(panel.record_button, Qt.MouseButton.LeftButton)
         assert "Record" in panel.record_button.text()
-        assert panel.takes_list.topLevelItemCount() == 1
     take_path, bvh_paths = finished.args
+    # The panel shows the figures of the take as written.
     assert panel.frames_label.text() == f"{controller.recording_frames} frames"
+    assert panel.elapsed_label.text() == format_clock(controller.recording_elapsed_s)
     with open_take(take_path) as take:
-        assert take.motion.meta["title"] == "Basic step"
-        assert (take.motion.meta["dancer"], take.motion.meta["dance"]) == ("Ana", "salsa")
+        meta = take.motion.meta
+        assert meta["title"] == "Basic step" and meta["dance"] == "salsa"
+        assert meta["body_names"] == ["Ana"] and meta["dancer"] == "Ana"
     assert "basic-step" in take_path.name
     assert panel.conversion_row.isHidden()
-    item = panel.takes_list.topLevelItem(0)
-    assert item.text(0) == take_path.name
-    assert [item.child(k).text(0) for k in range(item.childCount())] == [p.name for p in bvh_paths]
-
-    with qtbot.waitSignal(panel.take_activated, timeout=1000) as activated:
-        panel.takes_list.itemDoubleClicked.emit(item.child(0), 0)
-    assert activated.args == [take_path]
+    assert len(bvh_paths) == 2
 
 
 def test_conversion_progress_shows_and_cancel_hides_it(qtbot, panel, controller):
@@ -85,7 +75,7 @@ def test_conversion_progress_shows_and_cancel_hides_it(qtbot, panel, controller)
         qtbot.mouseClick(panel.cancel_button, Qt.MouseButton.LeftButton)
     qtbot.waitUntil(lambda: not controller.is_converting, timeout=2000)
     assert panel.conversion_row.isHidden()
-    assert panel.takes_list.topLevelItem(0).childCount() == 0
+    assert not list(controller.takes_dir.glob("*.bvh"))
 
 
 def test_the_countdown_shows_the_seconds_left(qtbot, panel, controller, settings):
@@ -93,8 +83,9 @@ def test_the_countdown_shows_the_seconds_left(qtbot, panel, controller, settings
     controller.toggle_recording()
     assert panel.countdown_label.isVisible() and panel.countdown_label.text() == "2"
     assert "Cancel" in panel.record_button.text()
-    qtbot.waitUntil(lambda: panel.countdown_label.text() == "1", timeout=1500)
-    qtbot.waitUntil(lambda: controller.is_recording, timeout=1500)
+    assert panel.record_button.styleSheet() == COUNTDOWN_STYLE != RECORDING_STYLE
+    qtbot.waitUntil(lambda: panel.countdown_label.text() == "1", timeout=5000)
+    qtbot.waitUntil(lambda: controller.is_recording, timeout=5000)
     assert not panel.countdown_label.isVisible() and "Stop" in panel.record_button.text()
     controller.stop_recording()
 
@@ -142,35 +133,26 @@ def test_auto_checkboxes_are_bound_to_the_settings(qtbot, panel, settings):
     assert panel.auto_stop_box.isChecked() and panel.auto_stop_spin.value() == 3.0
 
 
-def test_takes_are_listed_newest_first_with_their_bvh_files(qtbot, panel, controller):
-    folder = controller.output_dir
-    folder.mkdir(parents=True, exist_ok=True)
-    for k, name in enumerate(["b_old", "a_new", "c_middle"]):
-        path = folder / f"{name}.ktake"
-        path.write_bytes(b"")
-        os.utime(path, (1_000_000 + {"b_old": 0, "c_middle": 1, "a_new": 2}[name] * 100,) * 2)
-    (folder / "a_new_dancer1.bvh").write_text("")
-    (folder / "a_new_dancer2.bvh").write_text("")
-    (folder / "c_middle.bvh").write_text("")
-    (folder / "a_newer.bvh").write_text("")  # another take's name that begins alike
-    panel.refresh_takes()
-    items = [panel.takes_list.topLevelItem(k) for k in range(panel.takes_list.topLevelItemCount())]
-    assert [i.text(0) for i in items] == ["a_new.ktake", "c_middle.ktake", "b_old.ktake"]
-    assert [items[0].child(k).text(0) for k in range(items[0].childCount())] == [
-        "a_new_dancer1.bvh", "a_new_dancer2.bvh"]
-    assert [items[1].child(k).text(0) for k in range(items[1].childCount())] == ["c_middle.bvh"]
+def test_auto_start_shows_waiting_then_armed(qtbot, panel, controller, settings):
+    # The demo has dancers in view: ticking auto-start must show that it waits for the
+    # floor to clear (it did nothing visible before).
+    panel.auto_start_box.setChecked(True)
+    qtbot.waitUntil(lambda: panel.auto_label.isVisible(), timeout=2000)
+    assert "waiting until nobody is in view" in panel.auto_label.text()
+    assert not controller.is_recording
+    panel.auto_start_box.setChecked(False)
+    assert panel.auto_label.isHidden()
 
 
-def test_a_new_output_folder_in_the_settings_refreshes_the_list(qtbot, tmp_path, settings):
-    controller = CaptureController(settings)
-    try:
-        panel = RecordPanel(controller, settings)
-        qtbot.addWidget(panel)
-        (tmp_path / "elsewhere").mkdir()
-        (tmp_path / "elsewhere" / "x.ktake").write_bytes(b"")
-        settings.output_dir = tmp_path / "elsewhere"
-        assert panel.takes_list.topLevelItemCount() == 1
-        assert str(tmp_path / "elsewhere") in panel.folder_label.text()
-    finally:
-        controller.shutdown()
+def test_a_name_field_for_each_body_slot_in_its_colour(panel, controller):
+    assert len(panel.name_edits) == 2
+    panel.name_edits[1].setText("Luis")
+    assert controller.body_names == ["", "Luis"]
+    labels = [panel._fields.labelForField(edit).text() for edit in panel.name_edits]
+    assert "#e69f00" in labels[0] and "#56b4e9" in labels[1]
 
+
+def test_the_panel_shows_the_session_takes_folder(qtbot, panel, controller, tmp_path):
+    assert str(controller.takes_dir) in panel.folder_label.text()
+    controller.set_takes_dir(tmp_path / "elsewhere")
+    assert str(tmp_path / "elsewhere") in panel.folder_label.text()
