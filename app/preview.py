@@ -330,11 +330,13 @@ class PreviewPane(QtWidgets.QWidget):
         errors = joint_errors_m(np.where(seen[..., None], raw, np.nan), reconstructed_m)
         self.errors_m = errors
         self._last_drawn = (frame, reconstructed_m, have)
-        self.raw_view.set_layer(RAW, parents, frame.positions_m, frame.states)
+        names = self.joint_set.names
+        self.raw_view.set_layer(RAW, parents, frame.positions_m, frame.states, joint_names=names)
         target = self.raw_view if self.overlay else self.reconstructed_view
         other = self.reconstructed_view if self.overlay else self.raw_view
         other.clear_layer(RECONSTRUCTED)
-        target.set_layer(RECONSTRUCTED, parents, reconstructed_m, errors_m=errors)
+        target.set_layer(RECONSTRUCTED, parents, reconstructed_m, errors_m=errors,
+                         joint_names=names)
         self._fill_table(errors, have)
 
     def _body_names(self) -> list[str]:

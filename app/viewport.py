@@ -480,6 +480,11 @@ class SkeletonView(gl.GLViewWidget):
             self._body_names = names
             self.update()
 
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        """The names the labels show, by body slot (empty when nobody is named)."""
+        return self._body_names or ()
+
     # -- floor ------------------------------------------------------------
 
     def set_floor(self, floor_y_m: float | None) -> None:

@@ -1,8 +1,19 @@
-"""The main window: live viewport, preview, record/stop panel and review.
+"""The main window: live viewport, preview, record/stop panel, takes list and review.
 
 The window owns no capture logic: it receives a :class:`CaptureController`
 (the model) and subscribes to its signals.  The capture thread never touches
 widgets; a paint timer on the UI thread takes the latest frame and draws it.
+
+What the window guarantees a studio:
+
+- the Source box and the status bar always name what is actually playing
+  (:func:`app.capture.source_label`), and a review says which file it shows;
+- one takes folder per session (:attr:`CaptureController.takes_dir`), shown
+  in Settings and used by every dialog;
+- quitting while a take is recorded or converted asks what to do, and a
+  take never converted is converted at the next start;
+- a non-fatal finding (a recovered take, a truncated BVH read in part, the
+  units guessed for a BVH) is shown once per file.
 """
 
 from __future__ import annotations
@@ -11,17 +22,30 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from app.capture import CaptureController
+from app.capture import DEMO, DEVICE, CaptureController, bvh_files_of, source_label
 from app.preview import PreviewPane
-from app.record_panel import RecordPanel, bvh_files_of
+from app.record_panel import RecordPanel
+from app.review import SHORTCUTS as REVIEW_SHORTCUTS
 from app.review import ReviewPane
 from app.settings import Settings, SettingsDialog
-from app.viewport import SkeletonView
+from app.takes import TakesList
+from app.text import format_clock
+from app.viewport import ARMED, COUNTDOWN, IDLE, RECORDING, WAITING, SkeletonView
+from app.workers import error_line
 from convert.errors import DancecapError
 from kinect.recordings import open_recording
+from kinect.session import AutoState
 
 PAINT_INTERVAL_MS = 15          # ~60 Hz: the display rate, not the sensor's
 OPEN_FILTER = ("Recordings (*.ktake *.bvh *.txt *.csv);;Takes (*.ktake);;BVH (*.bvh);;All files (*)")
+CHOOSE_FILE = "choose"
+MIN_WINDOW_SIZE = (960, 600)
+APP_SHORTCUTS = (("Ctrl+R", "Start / stop recording (or cancel the countdown)"),
+                 ("Ctrl+O", "Open a take, dataset or BVH file for review"),
+                 ("Ctrl+Q", "Quit (asks first while recording or converting)"),
+                 ("Delete", "Move the selected takes to the trash"),
+                 ("Ctrl+Z", "Undo the last delete"),
+                 ("Escape", "Back to live from a review"))
 
 
 class MainWindow(QtWidgets.QMainWindow):
@@ -32,45 +56,89 @@ class MainWindow(QtWidgets.QMainWindow):
         self.controller = controller
         self.settings = settings
         self.last_error: str | None = None
+        self.notices: list[str] = []  # every non-fatal finding of the session, in order
+        self._notices_shown: set[str] = set()
         self._last_serial = -1
-        self._reviewing = False
+        self._reviewing: Path | None = None
+        self._review_units: str | None = None
+        self._quitting = False
+        self._quit_progress: QtWidgets.QProgressDialog | None = None
         self.setWindowTitle("dancecap")
+        self.setMinimumSize(*MIN_WINDOW_SIZE)
         self.resize(1280, 800)
 
         self.live_view = SkeletonView()
-        self.preview = PreviewPane(profile=settings.profile, units=settings.units)
-        self.review = ReviewPane(settings)
+        self.live_view.setMinimumSize(320, 240)
+        self.preview = PreviewPane(profile=settings.profile, units=settings.units,
+                                   method=settings.method)
+        self.review = ReviewPane(settings, takes_dir=lambda: controller.takes_dir)
         self.review.setVisible(False)
         self.record_panel = RecordPanel(controller, settings)
+        self.takes_list = TakesList(controller)
 
         top = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         top.addWidget(self.live_view)
         top.addWidget(self.preview)
+        top.setStretchFactor(0, 1)
+        top.setStretchFactor(1, 1)
+        top.setChildrenCollapsible(False)
         top.setSizes([560, 600])
         central = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
         central.addWidget(top)
         central.addWidget(self.review)
+        central.setChildrenCollapsible(False)
+        central.setStretchFactor(0, 3)
+        central.setStretchFactor(1, 1)
         central.setSizes([560, 240])
         self.setCentralWidget(central)
 
-        dock = QtWidgets.QDockWidget("Record", self)
-        dock.setObjectName("record_dock")
-        dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable)
-        dock.setWidget(self.record_panel)
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, dock)
+        scroll = QtWidgets.QScrollArea()
+        scroll.setWidget(self.record_panel)
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QtWidgets.QFrame.Shape.NoFrame)
+        scroll.setHorizontalScrollBarPolicy(QtCore.Qt.ScrollBarPolicy.ScrollBarAlwaysOff)
+        self.record_dock = QtWidgets.QDockWidget("Record", self)
+        self.record_dock.setObjectName("record_dock")
+        self.record_dock.setFeatures(QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetMovable
+                                     | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetClosable)
+        self.record_dock.setWidget(scroll)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.record_dock)
+        self.takes_dock = QtWidgets.QDockWidget("Takes", self)
+        self.takes_dock.setObjectName("takes_dock")
+        self.takes_dock.setFeatures(self.record_dock.features())
+        self.takes_dock.setWidget(self.takes_list)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.BottomDockWidgetArea, self.takes_dock)
+        self.resizeDocks([self.record_dock], [330], QtCore.Qt.Orientation.Horizontal)
+        self.resizeDocks([self.takes_dock], [170], QtCore.Qt.Orientation.Vertical)
 
         self._build_toolbar()
         self._build_menus()
         self._build_status_bar()
 
-        controller.error.connect(self.show_error)
-        controller.status_changed.connect(self._update_status)
-        controller.source_changed.connect(self._source_changed)
-        controller.recording_changed.connect(self._update_status)
-        controller.conversion_finished.connect(self._conversion_finished)
-        self.record_panel.take_activated.connect(self.open_for_review)
+        c = controller
+        c.error.connect(self.show_error)
+        c.notice.connect(self.show_notice)
+        c.status_changed.connect(self._update_status)
+        c.source_changed.connect(self._source_changed)
+        c.recording_changed.connect(self._recording_changed)
+        c.recording_progress.connect(self._show_recording_progress)
+        for signal in (c.countdown_tick, c.countdown_cancelled):
+            signal.connect(self._update_capture_state)
+            signal.connect(self._update_status)
+        c.auto_state_changed.connect(self._update_capture_state)
+        c.conversion_finished.connect(self._conversion_finished)
+        c.conversion_finished.connect(self._quit_when_converted)
+        c.conversion_failed.connect(self._quit_when_converted)
+        c.conversion_cancelled.connect(self._quit_when_converted)
+        c.takes_dir_changed.connect(self._takes_dir_changed)
+        self.takes_list.review_requested.connect(self.open_for_review)
+        self.takes_list.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
+        self.takes_list.error.connect(self.show_error)
         self.review.frame_changed.connect(self._show_review_frame)
         self.review.exported.connect(self._exported)
+        self.review.units_changed.connect(self._review_units_changed)
+        for name_edit in self.record_panel.name_edits:
+            name_edit.textChanged.connect(self._body_names_changed)
 
         self._paint_timer = QtCore.QTimer(self)
         self._paint_timer.setInterval(PAINT_INTERVAL_MS)
@@ -80,6 +148,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._status_timer.setInterval(500)
         self._status_timer.timeout.connect(self._update_status)
         self._status_timer.start()
+        self._update_capture_state()
 
     # -- building ---------------------------------------------------------------------------
 
@@ -89,17 +158,24 @@ class MainWindow(QtWidgets.QMainWindow):
         bar.setMovable(False)
         bar.addWidget(QtWidgets.QLabel(" Source: "))
         self.source_box = QtWidgets.QComboBox()
-        self.source_box.addItem("Demo (salsa duet)", "demo")
-        self.source_box.addItem("Kinect sensor", "device")
-        self.source_box.addItem("Replay a file…", "file")
+        self.source_box.setSizeAdjustPolicy(QtWidgets.QComboBox.SizeAdjustPolicy.AdjustToContents)
+        self.source_box.setToolTip("What the live view shows and a recording records")
         self.source_box.activated.connect(self._source_chosen)
         bar.addWidget(self.source_box)
+        self._fill_source_box()
         bar.addSeparator()
         for label, slot in (("Front", self.live_view.view_front), ("Side", self.live_view.view_side),
                             ("Top", self.live_view.view_top), ("Reset", self.live_view.reset_view)):
             bar.addAction(label, slot)
+        self.follow_action = bar.addAction("Follow")
+        self.follow_action.setCheckable(True)
+        self.follow_action.setToolTip("Keep the dancers framed as they move")
+        self.follow_action.setChecked(self.settings.follow_dancers)
+        self.follow_action.toggled.connect(self._follow_toggled)
+        self.live_view.set_follow(self.settings.follow_dancers)
         bar.addSeparator()
         self.back_to_live_action = bar.addAction("Back to live", self.back_to_live)
+        self.back_to_live_action.setShortcut(QtGui.QKeySequence(QtCore.Qt.Key.Key_Escape))
         self.back_to_live_action.setVisible(False)
 
     def _build_menus(self) -> None:
@@ -107,14 +183,20 @@ class MainWindow(QtWidgets.QMainWindow):
         file_menu = self.menuBar().addMenu("&File")
         open_action = file_menu.addAction("&Open for review…", self._open_dialog)
         open_action.setShortcut(QtGui.QKeySequence.StandardKey.Open)
+        file_menu.addAction("Open &takes folder", self.takes_list.open_folder)
         file_menu.addAction("&Settings…", self._settings_dialog)
         file_menu.addSeparator()
         self.quit_action = file_menu.addAction("&Quit", self.close)
         self.quit_action.setShortcut(QtGui.QKeySequence("Ctrl+Q"))
         self.quit_action.setShortcutContext(app_shortcut)
 
+        edit_menu = self.menuBar().addMenu("&Edit")
+        self.takes_list.undo_action.setShortcut(QtGui.QKeySequence.StandardKey.Undo)
+        edit_menu.addAction(self.takes_list.undo_action)
+        edit_menu.addAction(self.takes_list.delete_action)
+
         record_menu = self.menuBar().addMenu("&Record")
-        self.record_action = record_menu.addAction("Start/stop &recording", self.controller.toggle_recording)
+        self.record_action = record_menu.addAction("Start/stop &recording", self.toggle_recording)
         # Ctrl+R works from anywhere in the window, even while typing a title.
         self.record_action.setShortcut(QtGui.QKeySequence("Ctrl+R"))
         self.record_action.setShortcutContext(app_shortcut)
@@ -123,6 +205,13 @@ class MainWindow(QtWidgets.QMainWindow):
         for label, slot in (("&Front", self.live_view.view_front), ("&Side", self.live_view.view_side),
                             ("&Top", self.live_view.view_top), ("&Reset", self.live_view.reset_view)):
             view_menu.addAction(label, slot)
+        view_menu.addAction(self.follow_action)
+        view_menu.addSeparator()
+        view_menu.addAction(self.record_dock.toggleViewAction())
+        view_menu.addAction(self.takes_dock.toggleViewAction())
+
+        help_menu = self.menuBar().addMenu("&Help")
+        help_menu.addAction("&Keyboard shortcuts", self.show_shortcuts)
 
     def _build_status_bar(self) -> None:
         self.status_labels = {}
@@ -131,6 +220,47 @@ class MainWindow(QtWidgets.QMainWindow):
             label.setContentsMargins(6, 0, 6, 0)
             self.statusBar().addPermanentWidget(label)
             self.status_labels[key] = label
+        self._update_status()
+        self._show_recording_progress(0.0, 0)
+
+    # -- the source ---------------------------------------------------------------------------
+
+    def _fill_source_box(self) -> None:
+        """Demo, Kinect, the file playing now (if one is), "Replay a file…"; the current
+        source selected."""
+        spec = self.controller.source_spec
+        box = self.source_box
+        with QtCore.QSignalBlocker(box):
+            box.clear()
+            box.addItem(source_label(DEMO), DEMO)
+            box.addItem(source_label(DEVICE), DEVICE)
+            if spec not in (None, DEMO, DEVICE):
+                box.addItem(f"File: {source_label(spec)}", spec)
+                box.setItemData(2, spec, QtCore.Qt.ItemDataRole.ToolTipRole)
+            box.addItem("Replay a file…", CHOOSE_FILE)
+            index = box.findData(spec) if spec is not None else -1
+            box.setCurrentIndex(max(index, 0) if spec is not None else -1)
+
+    def _source_chosen(self, index: int) -> None:
+        kind = self.source_box.itemData(index)
+        try:
+            if kind == CHOOSE_FILE:
+                path, _ = QtWidgets.QFileDialog.getOpenFileName(
+                    self, "Replay a recording", str(self.controller.takes_dir), OPEN_FILTER)
+                if path:
+                    self.controller.open_source(Path(path))
+            elif kind != self.controller.source_spec:
+                self.controller.open_source(kind)
+        finally:
+            # Whatever happened (cancelled, refused, fell back to the demo): name what plays.
+            self._fill_source_box()
+
+    def _source_changed(self, source) -> None:
+        self._last_serial = -1
+        self._fill_source_box()
+        if not self._reviewing:
+            self.preview.set_joint_set(source.joint_set)
+        self.live_view.clear_history()
         self._update_status()
 
     # -- live display -----------------------------------------------------------------------
@@ -145,108 +275,306 @@ class MainWindow(QtWidgets.QMainWindow):
         if serial == self._last_serial:
             return
         self._last_serial = serial
-        parents = self.controller.source.joint_set.parents
-        self.live_view.set_layer("raw", parents, frame.positions_m, frame.states)
+        joint_set = self.controller.source.joint_set
+        self.live_view.set_layer("raw", joint_set.parents, frame.positions_m, frame.states,
+                                 joint_names=joint_set.names)
         self.preview.show_live(frame)
 
-    def _source_changed(self, source) -> None:
-        self._last_serial = -1
-        self.preview.set_joint_set(source.joint_set)
-        self.live_view.reset_view()
+    def _follow_toggled(self, on: bool) -> None:
+        self.settings.follow_dancers = on
+        self.live_view.set_follow(on)
+
+    def _body_names_changed(self, *_) -> None:
+        if not self._reviewing:
+            names = self.controller.body_names
+            self.live_view.set_body_names(names)
+            self.preview.set_body_names(names)
+
+    # -- recording ---------------------------------------------------------------------------
+
+    def toggle_recording(self) -> None:
+        """Ctrl+R: during a review, back to live first (the live source is what records)."""
+        if self._reviewing and not (self.controller.is_recording or self.controller.is_counting_down):
+            self.back_to_live()
+            self.statusBar().showMessage(f"Back to live to record {self.controller.source_label}",
+                                         8000)
+        self.controller.toggle_recording()
+
+    def _recording_changed(self, recording: bool) -> None:
+        self._update_capture_state()
         self._update_status()
 
-    def _update_status(self, *_):
+    def _update_capture_state(self, *_) -> None:
+        c = self.controller
+        if c.is_recording:
+            self.live_view.set_capture_state(RECORDING, elapsed_s=c.recording_elapsed_s)
+        elif c.is_counting_down:
+            self.live_view.set_capture_state(COUNTDOWN, seconds_left=c.countdown_left)
+        else:
+            self.live_view.set_capture_state({AutoState.ARMED: ARMED,
+                                              AutoState.WAITING_CLEAR: WAITING}.get(c.auto_state, IDLE))
+
+    def _show_recording_progress(self, elapsed_s: float, frames: int) -> None:
+        """The one place the status bar's recording figures come from (the panel shows the
+        same signal's numbers)."""
+        c = self.controller
+        if c.is_counting_down:
+            text = f"countdown {c.countdown_left}"
+        elif c.is_recording:
+            text = f"● REC {format_clock(elapsed_s)}, {frames} frames"
+            self.live_view.set_capture_state(RECORDING, elapsed_s=elapsed_s)
+        else:
+            text = "not recording"
+        self.status_labels["recording"].setText(text)
+
+    def _update_status(self, *_) -> None:
         c = self.controller
         source = c.source
         labels = self.status_labels
-        name = "none" if source is None else source.meta.get("title") or source.meta.get("source") or "source"
-        state = "" if source is None else source.status.state.name.lower()
-        labels["source"].setText(f"Source: {Path(str(name)).name} ({state})" if source else "Source: none")
+        live = "none" if source is None else f"{c.source_label} ({source.status.state.name.lower()})"
+        if self._reviewing is not None:
+            labels["source"].setText(f"Reviewing {self._reviewing.name} · live: {live}")
+        else:
+            labels["source"].setText(f"Source: {live}")
         labels["fps"].setText(f"{c.measured_fps:.1f} fps")
         labels["dropped"].setText(f"dropped {c.frames_dropped}")
         labels["dancers"].setText(f"dancers {c.dancers_tracked}")
-        if c.is_counting_down:
-            rec = "countdown"
-        elif c.is_recording:
-            rec = f"● REC {c.recording_elapsed_s:.1f} s, {c.recording_frames} frames"
-        else:
-            rec = "not recording"
-        labels["recording"].setText(rec)
+        if not c.is_recording:
+            self._show_recording_progress(c.recording_elapsed_s, c.recording_frames)
 
     # -- review -----------------------------------------------------------------------------
 
     def _open_dialog(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open a recording for review",
-                                                        str(self.settings.output_dir), OPEN_FILTER)
+                                                        str(self.controller.takes_dir), OPEN_FILTER)
         if path:
             self.open_for_review(Path(path))
 
-    def open_for_review(self, path: Path) -> None:
-        """Shows a take, dataset or BVH file in the review pane (capture goes on behind)."""
+    def open_for_review(self, path: Path, *, units: str | None = None) -> bool:
+        """Show a take, dataset or BVH file in the review pane (capture goes on behind).
+
+        A truncated BVH loads its complete frames; what was found (and the
+        units guessed for a BVH) is shown once per file.  ``units`` overrides
+        the guess for a BVH.  Returns whether the file opened.
+        """
+        path = Path(path)
+        notices: list[str] = []
         try:
-            motion = open_recording(path)
+            motion = open_recording(path, strict=False, report=notices.append, bvh_units=units)
         except (DancecapError, OSError) as exc:
-            self.show_error(str(exc))
-            return
-        self._reviewing = True
+            self.show_error(error_line(exc, path))
+            return False
+        for text in notices:
+            self.show_notice(text)
+        self._reviewing = path
+        self._review_units = units
         self.review.setVisible(True)
         self.back_to_live_action.setVisible(True)
-        self.review.set_motion(motion, path=Path(path))
+        self.review.set_motion(motion, path=path, bvh_units=units)
+        names = motion.meta.get("body_names") or []
+        self.live_view.set_body_names(names)
+        self.live_view.clear_history()
         self.preview.set_joint_set(motion.joint_set)
-        self.preview.set_recorded(motion, bvh_files_of(Path(path)))
+        self.preview.set_body_names(names)
+        self.preview.set_recorded(motion, bvh_files_of(path))
         self._show_review_frame(0)
+        self.live_view.reset_view()
+        self._update_status()
+        self.review.setFocus()  # the playback keys work at once
+        return True
+
+    def _review_units_changed(self, units: str) -> None:
+        if self._reviewing is not None:
+            self.open_for_review(self._reviewing, units=units)
 
     def back_to_live(self) -> None:
+        if self._reviewing is None:
+            return
         self.review.pause()
-        self._reviewing = False
+        self._reviewing = None
         self.review.setVisible(False)
         self.back_to_live_action.setVisible(False)
         if self.controller.source is not None:
             self.preview.set_joint_set(self.controller.source.joint_set)
+        self.live_view.clear_history()
+        self._body_names_changed()
         self._last_serial = -1
+        self._update_status()
+
+    @property
+    def reviewing(self) -> Path | None:
+        """The file under review (None when live)."""
+        return self._reviewing
 
     def _show_review_frame(self, index: int) -> None:
         motion = self.review.motion
-        if motion is None or not self._reviewing:
+        if motion is None or self._reviewing is None:
             return
         frame = motion.frame(index)
-        self.live_view.set_layer("raw", motion.joint_set.parents, frame.positions_m, frame.states)
+        self.live_view.set_layer("raw", motion.joint_set.parents, frame.positions_m, frame.states,
+                                 joint_names=motion.joint_set.names)
         self.preview.show_recorded(index)
 
     def _exported(self, paths) -> None:
-        if self.review.motion is not None:
-            self.preview.set_recorded(self.review.motion, list(paths))
+        motion = self.review.motion
+        if motion is not None:
+            self.preview.set_recorded(motion, list(paths))
+            self.preview.show_recorded(self.review.current_frame)
+        self.takes_list.refresh()
 
     def _conversion_finished(self, take_path, bvh_paths) -> None:
-        self.statusBar().showMessage(f"Saved {Path(take_path).name} and {len(bvh_paths)} BVH file(s)", 8000)
+        self.statusBar().showMessage(f"Saved {Path(take_path).name} and {len(bvh_paths)} BVH "
+                                     f"file(s)", 8000)
 
-    # -- dialogs ----------------------------------------------------------------------------
-
-    def _source_chosen(self, index: int) -> None:
-        kind = self.source_box.itemData(index)
-        if kind == "file":
-            path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Replay a recording",
-                                                            str(self.settings.output_dir), OPEN_FILTER)
-            if not path:
-                return
-            self.controller.open_source(Path(path))
-        else:
-            self.controller.open_source(kind)
+    # -- the takes folder and settings ----------------------------------------------------------------
 
     def _settings_dialog(self) -> None:
-        SettingsDialog(self.settings, self).exec()
+        dialog = SettingsDialog(self.settings, self, takes_dir=self.controller.takes_dir)
+        if dialog.exec() == QtWidgets.QDialog.DialogCode.Accepted and dialog.takes_dir() is not None:
+            self.controller.set_takes_dir(dialog.takes_dir())
+        self.preview.profile, self.preview.units = self.settings.profile, self.settings.units
+        self.preview.set_method(self.settings.method)
+
+    def _takes_dir_changed(self, folder: Path) -> None:
+        self.statusBar().showMessage(f"Takes folder: {folder}", 8000)
+
+    # -- messages --------------------------------------------------------------------------------------
 
     def show_error(self, message: str) -> None:
         """One line naming the file and the place; the window and any recording carry on."""
         self.last_error = message
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "dancecap", message,
                                     QtWidgets.QMessageBox.StandardButton.Ok, self)
+        box.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
         box.setModal(False)
         box.show()
 
+    def show_notice(self, message: str) -> None:
+        """A non-fatal finding: in the status bar always, in a dialog once per finding."""
+        self.notices.append(message)
+        self.statusBar().showMessage(message, 15000)
+        if message in self._notices_shown or message.startswith("Created the takes folder"):
+            return
+        self._notices_shown.add(message)
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Information, "dancecap", message,
+                                    QtWidgets.QMessageBox.StandardButton.Ok, self)
+        box.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
+        box.setModal(False)
+        box.show()
+
+    def show_shortcuts(self) -> QtWidgets.QDialog:
+        """Help > Keyboard shortcuts: every key the window and the review pane answer."""
+        dialog = QtWidgets.QDialog(self)
+        dialog.setWindowTitle("Keyboard shortcuts")
+        dialog.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
+        table = QtWidgets.QTableWidget(0, 2, dialog)
+        table.setHorizontalHeaderLabels(["Keys", "What"])
+        rows = [*APP_SHORTCUTS, *(("Review: " + keys, what) for keys, what in REVIEW_SHORTCUTS)]
+        table.setRowCount(len(rows))
+        for row, (keys, what) in enumerate(rows):
+            table.setItem(row, 0, QtWidgets.QTableWidgetItem(keys))
+            table.setItem(row, 1, QtWidgets.QTableWidgetItem(what))
+        table.verticalHeader().setVisible(False)
+        table.horizontalHeader().setStretchLastSection(True)
+        table.resizeColumnToContents(0)
+        table.setEditTriggers(QtWidgets.QAbstractItemView.EditTrigger.NoEditTriggers)
+        layout = QtWidgets.QVBoxLayout(dialog)
+        layout.addWidget(table)
+        buttons = QtWidgets.QDialogButtonBox(QtWidgets.QDialogButtonBox.StandardButton.Close)
+        buttons.rejected.connect(dialog.reject)
+        layout.addWidget(buttons)
+        dialog.resize(520, 420)
+        dialog.show()
+        self.shortcuts_dialog = dialog
+        return dialog
+
+    # -- quitting ----------------------------------------------------------------------------------------
+
+    def quit_question(self) -> QtWidgets.QMessageBox | None:
+        """The question Ctrl+Q asks while a take is recorded or converted (None otherwise).
+
+        Its buttons carry ``role`` properties: "now" (stop, save, convert, then
+        quit), "later" (stop, save, convert at the next start, quit now) and
+        "cancel".
+        """
+        c = self.controller
+        if not (c.is_recording or c.is_counting_down or c.is_converting):
+            return None
+        if c.is_recording:
+            what = (f"A take is being recorded ({format_clock(c.recording_elapsed_s)}, "
+                    f"{c.recording_frames} frames). It will be stopped and saved.")
+        elif c.is_counting_down:
+            what = "The countdown will be cancelled; nothing has been recorded yet."
+        else:
+            waiting = len(c.queued_takes) + (c.converting_take is not None)
+            what = f"{waiting} take(s) are being converted to BVH; the takes are saved."
+        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Question, "Quit dancecap",
+                                    what + "\n\nWhen should the BVH files be made?", parent=self)
+        now = box.addButton("Convert now, then quit", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
+        later = box.addButton("Quit; convert at next start",
+                              QtWidgets.QMessageBox.ButtonRole.DestructiveRole)
+        cancel = box.addButton(QtWidgets.QMessageBox.StandardButton.Cancel)
+        for button, role in ((now, "now"), (later, "later"), (cancel, "cancel")):
+            button.setProperty("role", role)
+        box.setDefaultButton(cancel)
+        box.setEscapeButton(cancel)
+        return box
+
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
+        if not self._quitting:
+            box = self.quit_question()
+            if box is not None:
+                box.exec()
+                role = box.clickedButton().property("role") if box.clickedButton() else "cancel"
+                if role == "cancel":
+                    event.ignore()
+                    return
+                if role == "now":
+                    event.ignore()
+                    self._convert_then_quit()
+                    return
+        self._quitting = True
         self._paint_timer.stop()
         self._status_timer.stop()
         self.review.shutdown()
         self.controller.shutdown()
         super().closeEvent(event)
+
+    def _convert_then_quit(self) -> None:
+        """Stop and save the take, wait for every conversion with a progress dialog, quit."""
+        c = self.controller
+        c.stop_recording()
+        if not c.is_converting:
+            self._finish_quit()
+            return
+        progress = QtWidgets.QProgressDialog("Converting before quitting…", "Quit now", 0, 1000, self)
+        progress.setWindowTitle("Quit dancecap")
+        progress.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
+        progress.setAutoClose(False)
+        progress.setAutoReset(False)
+        progress.setToolTip("Quit now: the takes are kept and converted at the next start")
+        progress.canceled.connect(self._finish_quit)
+        c.conversion_progress.connect(self._quit_progress_step)
+        self._quit_progress = progress
+        progress.show()
+
+    def _quit_progress_step(self, fraction: float, what: str) -> None:
+        if self._quit_progress is not None:
+            self._quit_progress.setLabelText(f"Converting before quitting: {what}")
+            self._quit_progress.setValue(int(round(1000 * fraction)))
+
+    def _quit_when_converted(self, *_) -> None:
+        if self._quit_progress is not None and not self.controller.is_converting:
+            self._finish_quit()
+
+    def _finish_quit(self) -> None:
+        progress, self._quit_progress = self._quit_progress, None
+        if progress is not None:
+            self.controller.conversion_progress.disconnect(self._quit_progress_step)
+            progress.canceled.disconnect()
+            progress.reset()
+            progress.hide()
+            progress.deleteLater()
+        self._quitting = True
+        self.close()
+
