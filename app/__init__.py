@@ -1,1 +1,1 @@
-"""The dancecap application: CLI and (later) the Qt desktop app. The only Qt code."""
+"""The dancecap application: the command line and the Qt desktop app. The only Qt code."""

@@ -34,8 +34,8 @@ from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtWidgets import QApplication
 
 from app.settings import Settings
-from app.workers import (Notice, Progress, WorkerBug, conversion_worker, error_line, start_worker,
-                         wait_for_workers)
+from app.workers import (Notice, Progress, WorkerBug, conversion_worker, error_line, fill_summary,
+                         start_worker, wait_for_workers)
 from convert.errors import DancecapError
 from convert.motion import Frame
 from convert.names import existing_bvh_files
@@ -678,10 +678,9 @@ class CaptureController(QObject):
         if outcome[0] == "ok":
             results = outcome[1]
             self.conversion_finished.emit(take, [r.path for r in results])
-            filled = [f"dancer {k}: {r.report.summary()}" for k, r in enumerate(results, 1)
-                      if r.report.filled_fraction > 0]
+            filled = fill_summary(results)
             if filled:
-                self.notice.emit(f"{take.name}: {'; '.join(filled)}")
+                self.notice.emit(f"{take.name}: {filled}")
         elif outcome[0] == "failed":
             self.conversion_failed.emit(take, outcome[1])
             self.error.emit(outcome[1])

@@ -35,7 +35,8 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from app.palette import body_hex
 from app.settings import Settings, conversion_fields, folder_field
 from app.text import body_label, format_clock
-from app.workers import WorkerBug, WorkerProgress, conversion_worker, error_line, start_worker
+from app.workers import (WorkerBug, WorkerProgress, conversion_worker, error_line, fill_summary,
+                         start_worker)
 from convert.bvh import BVH_UNITS
 from convert.errors import ConvertError
 from convert.motion import NOT_TRACKED, Motion
@@ -642,8 +643,10 @@ class ReviewPane(QtWidgets.QWidget):
         self.exported.emit(paths)
         if not self._closing:
             created = f"Created the folder {self._created}. " if self._created else ""
-            QtWidgets.QMessageBox.information(self, "Export BVH",
-                                              created + "Wrote " + ", ".join(map(str, paths)))
+            filled = fill_summary(results)
+            QtWidgets.QMessageBox.information(
+                self, "Export BVH", created + "Wrote " + ", ".join(map(str, paths))
+                + (f"\n\nFilled where the sensor lost joints: {filled}" if filled else ""))
 
     def _export_failed(self, exc: Exception) -> None:
         if isinstance(exc, WorkerBug):

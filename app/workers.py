@@ -107,6 +107,14 @@ def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathL
     return _convert(recording, Path(out), name, dict(options), overwrite)
 
 
+def fill_summary(results: list) -> str:
+    """What the conversion filled for each dancer (the sensor's gaps), one line; "" if
+    nothing was filled."""
+    filled = [f"dancer {k}: {r.report.summary()}" for k, r in enumerate(results, 1)
+              if r.report.filled_fraction > 0]
+    return "; ".join(filled)
+
+
 def start_worker(worker: GeneratorWorker) -> None:
     """Start ``worker`` on Qt's global thread pool now.
 

@@ -224,15 +224,15 @@ def test_export_over_existing_files_asks_and_cancel_leaves_the_app_usable(qtbot,
     qtbot.waitUntil(lambda: not window.isVisible(), timeout=3000)
 
 
-def test_export_keep_both_writes_new_names_and_closes_its_progress(qtbot, window, reviewed_take):
+def test_export_keep_both_writes_new_names_and_closes_its_progress(qtbot, umask_022, window,
+                                                                 reviewed_take):
     answer_next_box("Keep both")
     with qtbot.waitSignal(window.review.exported, timeout=TIMEOUT_MS) as exported:
-        answer_after = QtCore.QTimer(window)  # the "Wrote ..." box after the export
-        answer_after.setSingleShot(True)
         assert window.review.start_export(reviewed_take.parent,
                                           window.settings.conversion_options())
-        answer_next_box("OK")
+        answer_next_box("OK")  # the "Wrote ..." box after the export
     assert [p.name for p in exported.args[0]] == ["duet-2_dancer1.bvh", "duet-2_dancer2.bvh"]
+    assert all(mode(p) == 0o644 for p in exported.args[0])
     assert len(bvh_files_of(reviewed_take)) == 2
     qtbot.waitUntil(lambda: visible_progress_dialogs() == [], timeout=5000)
 

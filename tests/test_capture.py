@@ -422,3 +422,17 @@ def test_a_kinect_source_is_shown_and_recorded(qtbot, controller, monkeypatch, t
     with open_take(path) as take:
         assert take.frames >= 30 and take.joint_set.name == "nite2"
     assert done.args[1] and all(p.exists() for p in done.args[1])
+
+
+def test_what_the_conversion_filled_reaches_the_user(qtbot, controller, tmp_path):
+    demo = open_recording(DEMO_TAKE)
+    positions, states = demo.positions_m.copy(), demo.states.copy()
+    positions[10:15, 0, 7] = np.nan  # the sensor lost dancer 1's left hand for five frames
+    states[10:15, 0, 7] = 0
+    take = tmp_path / "gaps.ktake"
+    write_take(take, dataclasses.replace(demo, positions_m=positions, states=states))
+    notices = []
+    controller.notice.connect(notices.append)
+    with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
+        controller.convert_take(take)
+    assert any(text.startswith("gaps.ktake: dancer 1: filled") for text in notices), notices
