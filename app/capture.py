@@ -615,6 +615,12 @@ class CaptureController(QObject):
             # The frames written so far are in the take; a full disk would fail the BVH too.
             self.error.emit(error_line(recorder.error, recorder.path))
             return None
+        if not recorder.finished.is_set():
+            # A disk that stalls for longer than stop() waits: converting now would read
+            # half a take.  The writer goes on; the take stays listed as not converted.
+            self.error.emit(f"{recorder.path}: the disk is slow and the take is still being "
+                            f"written; convert it from the takes list once it is done")
+            return None
         if recorder.dropped:
             self.error.emit(f"{recorder.path}: {recorder.dropped} frames were dropped: "
                             f"the disk was too slow")

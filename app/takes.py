@@ -212,10 +212,18 @@ class TakesList(QtWidgets.QTreeWidget):
         self.undo_action.triggered.connect(self.undo_delete)
 
         c = controller
-        for signal in (c.take_saved, c.conversion_started, c.conversion_finished,
-                       c.conversion_cancelled, c.conversion_failed, c.takes_dir_changed):
+        for signal in (c.recording_changed, c.take_saved, c.conversion_started,
+                       c.conversion_finished, c.conversion_cancelled, c.conversion_failed,
+                       c.takes_dir_changed):
             signal.connect(self.refresh)
+        c.recording_progress.connect(self._recording_progress)
         self.refresh()
+
+    def _recording_progress(self, _elapsed_s: float, frames: int) -> None:
+        # The take's file appears with its first frame: list it then, as "recording…".
+        take = self.controller.take_path
+        if frames and take is not None and self.item_for(take) is None:
+            self.refresh()
 
     # -- contents ---------------------------------------------------------------------------
 

@@ -520,6 +520,12 @@ class MainWindow(QtWidgets.QMainWindow):
         box.setEscapeButton(cancel)
         return box
 
+    def close_now(self) -> None:
+        """Close without asking, as the "convert at next start" answer does (for the
+        end of a session that nobody watches: a benchmark, a test's teardown)."""
+        self._quitting = True
+        self.close()
+
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         if not self._quitting:
             box = self.quit_question()

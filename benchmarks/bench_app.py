@@ -65,7 +65,8 @@ def main() -> int:
     settings = Settings(QtCore.QSettings(str(tmp / "settings.ini"), QtCore.QSettings.Format.IniFormat))
     settings.countdown_s = 0
     settings.beep = False
-    motion = looped_demo(args.minutes)
+    # A little longer than the run, so that the replay's loop seam (a 1 s gap) stays outside it.
+    motion = looped_demo(args.minutes + 0.5)
     source_take = tmp / "source.ktake"
     write_take(source_take, motion)
     controller = CaptureController(settings, output_dir=tmp)
@@ -87,6 +88,7 @@ def main() -> int:
     paints = {"live": [], "raw": [], "reconstructed": []}
     half = {"t": None}     # when the review half began
     latencies = []
+    shown: set[int] = set()  # frames the live view painted during the live half
 
     def on_live_paint():
         now = time.perf_counter()
@@ -94,6 +96,7 @@ def main() -> int:
         latest = controller.latest()
         if half["t"] is None and latest is not None and latest[0].index in arrivals:
             latencies.append(now - arrivals[latest[0].index])
+            shown.add(latest[0].index)
 
     win.live_view.frameSwapped.connect(on_live_paint)
     win.preview.raw_view.frameSwapped.connect(lambda: paints["raw"].append(time.perf_counter()))
@@ -126,17 +129,18 @@ def main() -> int:
 
     QtCore.QTimer.singleShot(1000, begin)
     timer = QtCore.QTimer()
-    timer.timeout.connect(lambda: app.quit() if time.perf_counter() > deadline + 1 else None)
+    def finish():
+        if time.perf_counter() > deadline + 1:
+            busy.stop()
+            # Closing stops and saves the take (its conversion is left for a next start).
+            win.close_now()
+            app.quit()
+
+    timer.timeout.connect(finish)
     timer.start(100)
     app.exec()
-    busy.stop()
     delivered_while_recording = controller.recording_frames
     take_path = controller.take_path
-    controller.stop_recording()
-    deadline_stop = time.perf_counter() + 30
-    while controller.is_recording and time.perf_counter() < deadline_stop:
-        app.processEvents()
-    win.close()
     with open_take(take_path) as take:
         recorded = take.frames
         times = np.asarray(take.motion.times_s)
@@ -150,11 +154,17 @@ def main() -> int:
         return (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) > 2 else 0.0
 
     lat = np.asarray(latencies) * 1000
+    # Frames that arrived in the live half after a 2 s warm-up, and how many of them were painted.
+    live_end = half["t"] or time.perf_counter()
+    due = {i for i, t in arrivals.items() if start["t"] + 2 < t < live_end - 0.1}
     busy_text = ("with a quiet UI" if args.quiet_ui else
                  "resizing the window 5 times a second, then also scrubbing a review")
     print(f"replayed {args.minutes:g} min at speed {args.speed:g} {busy_text}")
     for name, stamps in paints.items():
         print(f"  {name:<14} paints {rate(stamps):6.1f} /s, live half (target >= 30)")
+    if due:
+        print(f"  live view painted {len(due & shown)} of the {len(due)} frames that arrived in the "
+              f"live half ({100 * len(due & shown) / len(due):.1f} %)")
     if lat.size:
         print(f"  arrival -> paint latency: mean {lat.mean():.1f} ms, p99 {np.percentile(lat, 99):.1f} ms, "
               f"max {lat.max():.1f} ms (target <= 50)")

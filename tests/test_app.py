@@ -48,8 +48,7 @@ def session(qtbot, gl_required, settings, tmp_path):
 
     yield start
     for win in windows:
-        win._quitting = True  # a test that left a take recording: no question at teardown
-        win.close()
+        win.close_now()  # a test that left a take recording or converting: no question
         win.deleteLater()
 
 

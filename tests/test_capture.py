@@ -436,3 +436,27 @@ def test_what_the_conversion_filled_reaches_the_user(qtbot, controller, tmp_path
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         controller.convert_take(take)
     assert any(text.startswith("gaps.ktake: dancer 1: filled") for text in notices), notices
+
+
+def test_a_take_still_being_written_is_not_converted_yet(qtbot, controller, monkeypatch):
+    import threading
+
+    from kinect.recorder import Recorder
+    from kinect.take import TakeWriter
+
+    controller.open_source("demo")
+    record_for(qtbot, controller, 10)
+    disk = threading.Event()  # a disk that stalls until the test lets it go
+    append = TakeWriter.append
+    monkeypatch.setattr(TakeWriter, "append", lambda self, frame: (disk.wait(), append(self, frame)))
+    stop = Recorder.stop
+    monkeypatch.setattr(Recorder, "stop", lambda self, timeout=None: stop(self, 0.2))
+    qtbot.waitUntil(lambda: controller._recorder._queue.__len__() > 0, timeout=5000)
+    with qtbot.waitSignal(controller.error, timeout=5000) as error:
+        controller.stop_recording()
+    assert "still being written" in error.args[0] and not controller.is_converting
+    recorder = controller._last_recorder
+    disk.set()
+    assert recorder.finished.wait(10)
+    with open_take(controller.take_path) as take:
+        take.verify()

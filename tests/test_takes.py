@@ -165,9 +165,9 @@ def test_the_take_being_recorded_cannot_be_deleted_or_renamed(qtbot, takes, cont
     controller.open_source("demo")
     qtbot.waitUntil(lambda: controller.latest() is not None, timeout=5000)
     controller.start_recording()
-    qtbot.waitUntil(lambda: controller.recording_frames >= 5, timeout=5000)
-    takes.refresh()
     take = controller.take_path
+    # Listed by itself once its first frame is written.
+    qtbot.waitUntil(lambda: takes.item_for(take) is not None, timeout=5000)
     takes.item_for(take).setSelected(True)
     assert takes.item_for(take).text(5) == "recording…"
     with qtbot.waitSignal(takes.error, timeout=1000) as error:
