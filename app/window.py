@@ -40,6 +40,8 @@ PAINT_INTERVAL_MS = 15          # ~60 Hz: the display rate, not the sensor's
 OPEN_FILTER = ("Recordings (*.ktake *.bvh *.txt *.csv);;Takes (*.ktake);;BVH (*.bvh);;All files (*)")
 CHOOSE_FILE = "choose"
 MIN_WINDOW_SIZE = (960, 600)
+# The docks give way before the 3D views: at most this share of the window each.
+RECORD_DOCK_SHARE, TAKES_DOCK_SHARE = 0.26, 0.24
 APP_SHORTCUTS = (("Ctrl+R", "Start / stop recording (or cancel the countdown)"),
                  ("Ctrl+O", "Open a take, dataset or BVH file for review"),
                  ("Ctrl+Q", "Quit (asks first while recording or converting)"),
@@ -525,6 +527,16 @@ class MainWindow(QtWidgets.QMainWindow):
         end of a session that nobody watches: a benchmark, a test's teardown)."""
         self._quitting = True
         self.close()
+
+    def resizeEvent(self, event: QtGui.QResizeEvent) -> None:
+        super().resizeEvent(event)
+        width, height = event.size().width(), event.size().height()
+        if self.record_dock.width() > RECORD_DOCK_SHARE * width:
+            self.resizeDocks([self.record_dock], [int(RECORD_DOCK_SHARE * width)],
+                             QtCore.Qt.Orientation.Horizontal)
+        if self.takes_dock.height() > TAKES_DOCK_SHARE * height:
+            self.resizeDocks([self.takes_dock], [int(TAKES_DOCK_SHARE * height)],
+                             QtCore.Qt.Orientation.Vertical)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
         if not self._quitting:

@@ -447,8 +447,9 @@ def test_at_the_minimum_size_the_3d_view_keeps_priority(qtbot, window):
     window.resize(*window.minimumSize().toTuple())
     qtbot.waitUntil(lambda: window.width() <= window.minimumWidth() + 1, timeout=3000)
     QtWidgets.QApplication.processEvents()
-    assert window.live_view.width() >= 300 and window.live_view.height() >= 200
-    assert window.record_dock.width() <= 360
+    assert window.live_view.width() >= 300 and window.live_view.height() >= 300
+    assert window.record_dock.width() <= window.live_view.width()
+    assert window.takes_dock.height() <= 0.25 * window.height()
 
 
 def test_help_lists_the_keyboard_shortcuts(qtbot, window):
