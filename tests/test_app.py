@@ -477,3 +477,19 @@ def test_a_bvh_under_review_is_read_in_its_units_and_can_be_overridden(qtbot, wi
     assert window.reviewing == source
     p = window.review.motion.positions_m
     assert np.nanmax(p[..., 1]) - np.nanmin(p[..., 1]) > 10  # read as metres, as asked
+
+
+def test_file_menu_opens_the_takes_folder(qtbot, window, monkeypatch):
+    from PySide6 import QtGui
+
+    opened = []
+    monkeypatch.setattr(QtGui.QDesktopServices, "openUrl",
+                        lambda url: opened.append(url.toLocalFile()) or True)
+    file_menu = window.menuBar().actions()[0].menu()
+    action = next(a for a in file_menu.actions() if a.text().replace("&", "") == "Open takes folder")
+    action.trigger()
+    assert opened == [str(window.controller.takes_dir)]
+    # No file manager on this machine: a one-line message, not silence.
+    monkeypatch.setattr(QtGui.QDesktopServices, "openUrl", lambda url: False)
+    action.trigger()
+    assert "no file manager" in window.last_error and str(window.controller.takes_dir) in window.last_error
