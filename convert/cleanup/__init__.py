@@ -1,0 +1,162 @@
+"""Motion cleanup: one dancer's recording made true to the dancer, not to the sensor's noise.
+
+The sensor is not the dancer: a Kinect swaps left and right when the dancer
+faces away, throws a joint away for a few frames, stretches bones, jitters
+by centimetres and lets feet skate.  Cleanup runs on one dancer's samples
+before the solver (:func:`convert.pipeline.convert_body` with
+``clean=True``); every step is a pure function from a :class:`Track` to a
+cleaned :class:`Track` and a :class:`StepReport` of what it changed, one job
+per module:
+
+1. :mod:`convert.cleanup.swaps`: left/right label swaps undone (whole body
+   and single limbs), the facing direction kept through full turns.
+2. :mod:`convert.cleanup.glitches`: joints that jump away for a few frames
+   and come back, found and removed (they become gaps).
+3. :mod:`convert.cleanup.smooth`: gaps and inferred joints weighted by their
+   tracking state, short gaps filled, jitter removed without losing fast dance.
+4. :mod:`convert.cleanup.floor`: the floor found and levelled to height 0.
+5. :mod:`convert.cleanup.contact`: planted feet held still (no skating).
+
+:func:`clean_track` runs them in that order.  The take file always keeps the
+raw frames; cleanup only changes what is converted.
+
+Shapes, with a concrete example (MSRC-12 ``P1_1_1_p06.csv``, one dancer)::
+
+    times_s       (F,)        (1027,)        float64 seconds, increasing (gaps kept)
+    positions_m   (F, J, 3)   (1027, 20, 3)  float64 camera-space metres, NaN where missing
+    states        (F, J)      (1027, 20)     int8 0 missing / 1 inferred / 2 tracked
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from convert.errors import ConvertError
+from convert.motion import NOT_TRACKED, Motion
+from convert.skeleton import JointSet
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """One dancer's samples, as every cleanup step takes and returns them.
+
+    ``positions_m`` (F, J, 3) float64 camera space (X to the sensor's left,
+    Y up, Z away), NaN where a joint is missing; ``states`` (F, J) int8, 0
+    where positions are NaN; ``times_s`` (F,) float64 increasing, the
+    recording's own times (gaps and jitter kept); ``orientations_abs``
+    (F, J, 4) quaternions (x, y, z, w) or None; ``floor_plane`` (4,) the
+    sensor's floor ``a x + b y + c z + d = 0`` (camera space, unit normal
+    pointing up) when the take has one, else None.
+    """
+
+    joint_set: JointSet
+    times_s: np.ndarray
+    positions_m: np.ndarray
+    states: np.ndarray
+    orientations_abs: np.ndarray | None = None
+    floor_plane: np.ndarray | None = None
+
+    def __post_init__(self):
+        f, j = len(self.times_s), len(self.joint_set)
+        if self.positions_m.shape != (f, j, 3) or self.states.shape != (f, j):
+            raise ConvertError(f"a track of {f} frames and {j} joints needs positions_m "
+                               f"({f}, {j}, 3) and states ({f}, {j}), got "
+                               f"{self.positions_m.shape} and {self.states.shape}")
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.times_s)
+
+    @property
+    def seen(self) -> np.ndarray:
+        """(F, J) bool: observed (finite and not NOT_TRACKED)."""
+        return np.isfinite(self.positions_m).all(axis=-1) & (self.states != NOT_TRACKED)
+
+    def replace(self, **changes) -> "Track":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class StepReport:
+    """What one step changed.
+
+    ``summary`` is one line for the CLI and the app ("3 swaps undone (2
+    whole-body, 1 leg)"); ``figures`` the same as numbers, for tests and
+    benchmarks; ``marks`` (frame index, what) pairs for the review timeline,
+    one per repair (a swap's first frame, a glitch's frames).
+    """
+
+    step: str
+    summary: str
+    figures: dict[str, float] = field(default_factory=dict)
+    marks: tuple[tuple[int, str], ...] = ()
+
+
+Step = Callable[[Track], "tuple[Track, StepReport]"]
+
+
+@dataclass(frozen=True)
+class CleanupReport:
+    """The reports of every step, in order."""
+
+    steps: tuple[StepReport, ...]
+
+    def summary(self) -> str:
+        """One line: each step's summary, ``; ``-joined."""
+        return "; ".join(s.summary for s in self.steps if s.summary)
+
+    @property
+    def marks(self) -> list[tuple[int, str]]:
+        """Every repair's (frame index, what), in frame order."""
+        return sorted((m for s in self.steps for m in s.marks), key=lambda m: m[0])
+
+    def figure(self, step: str, name: str, default: float = 0.0) -> float:
+        for s in self.steps:
+            if s.step == step:
+                return s.figures.get(name, default)
+        return default
+
+
+def track_of(motion: Motion, body: int) -> Track:
+    """Body slot ``body`` of ``motion`` as a Track (float64 copies; frames where the slot
+    holds no dancer count as missing)."""
+    positions = motion.positions_m[:, body].astype(np.float64)
+    states = motion.states[:, body].copy()
+    empty = motion.body_ids[:, body] == 0
+    positions[empty] = np.nan
+    states[empty] = NOT_TRACKED
+    states[~np.isfinite(positions).all(axis=-1)] = NOT_TRACKED
+    positions[states == NOT_TRACKED] = np.nan
+    orientations = (None if motion.orientations_abs is None
+                    else motion.orientations_abs[:, body].astype(np.float64))
+    floor = None
+    if motion.floor_planes is not None:
+        planes = motion.floor_planes[np.isfinite(motion.floor_planes).all(axis=1)]
+        if len(planes):
+            floor = np.median(planes, axis=0).astype(np.float64)
+    return Track(joint_set=motion.joint_set, times_s=np.asarray(motion.times_s, dtype=np.float64),
+                 positions_m=positions, states=states, orientations_abs=orientations,
+                 floor_plane=floor)
+
+
+def default_steps() -> tuple[Step, ...]:
+    """The steps :func:`clean_track` runs, in order (imported here so that each module
+    stays importable on its own)."""
+    from convert.cleanup import contact, floor, glitches, smooth, swaps
+
+    return (swaps.undo_swaps, glitches.remove_glitches, smooth.smooth_track,
+            floor.level_floor, contact.hold_planted_feet)
+
+
+def clean_track(track: Track, *, steps: tuple[Step, ...] | None = None) -> tuple[Track, CleanupReport]:
+    """Run ``steps`` (default: :func:`default_steps`) on ``track``; the cleaned track and
+    what each step did."""
+    reports = []
+    for step in steps if steps is not None else default_steps():
+        track, report = step(track)
+        reports.append(report)
+    return track, CleanupReport(tuple(reports))
