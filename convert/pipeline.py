@@ -1,5 +1,9 @@
 """From a recording to BVH files: the steps, in order, for every dancer.
 
+0. With ``clean`` (the default of the CLI and the app), :func:`convert.cleanup.clean_body`
+   repairs what the sensor got wrong (left/right swaps, glitches, jitter, the
+   floor's tilt, skating feet); without it the conversion is exact to the
+   recording.
 1. :func:`convert.timing.resample_body` puts one dancer on a uniform time grid
    and fills what the sensor missed (short gaps interpolated, long gaps held).
 2. :func:`convert.profiles.build_rig` builds the BVH skeleton: names, rest
@@ -28,6 +32,7 @@ from typing import Callable, Generator
 import numpy as np
 
 from convert.bvh import write_bvh
+from convert.cleanup import CleanupReport, clean_body
 from convert.errors import ConvertError, OutputExists
 from convert.motion import Motion
 from convert.names import BVH_SUFFIX, bvh_paths
@@ -41,8 +46,10 @@ from convert.timing import FillReport, dancers, resample_body
 # The choices of a conversion, for the CLI and the app to offer.
 METHODS = ("exact", "paper")
 UNITS = tuple(UNITS_PER_M)
+# Whether a conversion cleans the motion first unless told (the CLI's --clean, the settings).
+CLEAN_DEFAULT = False
 
-__all__ = ["METHODS", "PROFILES", "UNITS", "ROTATION_ORDERS", "Cancelled", "Converted",
+__all__ = ["METHODS", "PROFILES", "UNITS", "ROTATION_ORDERS", "CLEAN_DEFAULT", "Cancelled", "Converted",
            "check_options", "convert_body", "convert_steps", "convert_to_bvh_files", "output_paths"]
 
 Progress = Callable[[float, str], None]
@@ -57,7 +64,9 @@ class Converted:
     """One dancer's BVH motion, before or after writing.
 
     ``root_position`` (frames, 3) and ``euler_deg`` (frames, joints, 3) are in
-    the rig's units and channel order; ``frame_time_s`` is uniform.
+    the rig's units and channel order; ``frame_time_s`` is uniform;
+    ``report`` says what resampling filled, ``cleanup`` what cleanup repaired
+    (None when it was off).
     """
 
     body: int
@@ -67,14 +76,18 @@ class Converted:
     frame_time_s: float
     report: FillReport
     path: Path | None = None
+    cleanup: CleanupReport | None = None
 
     @property
     def frames(self) -> int:
         return self.euler_deg.shape[0]
 
 
-def check_options(*, method: str, profile: str, units: str, fps: float, rotation_order: str) -> None:
+def check_options(*, method: str, profile: str, units: str, fps: float, rotation_order: str,
+                  clean: bool = True) -> None:
     """Raises ConvertError for an option value that cannot work."""
+    if not isinstance(clean, bool):
+        raise ConvertError(f"clean must be on or off (True or False), not {clean!r}")
     if method not in METHODS:
         raise ConvertError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
     if profile not in PROFILES:
@@ -87,16 +100,28 @@ def check_options(*, method: str, profile: str, units: str, fps: float, rotation
 
 def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: str = "motionbuilder",
                  units: str = "cm", fps: float = 30.0, rotation_order: str = "ZXY",
-                 max_gap_s: float = 0.5, timings: dict[str, float] | None = None) -> Converted:
+                 max_gap_s: float = 0.5, clean: bool = CLEAN_DEFAULT,
+                 timings: dict[str, float] | None = None) -> Converted:
     """Solve one dancer (body slot ``body``) of ``motion``; nothing is written.
 
-    ``timings``, if given, receives the seconds each step took: ``resample``,
-    ``rig``, ``solve`` and ``euler``.
+    ``clean`` runs :func:`convert.cleanup.clean_body` first (the sensor's
+    swaps, glitches, jitter, tilt and foot skate repaired; off: the exact
+    conversion of what was recorded).  ``timings``, if given, receives the
+    seconds each step took: ``cleanup``, ``resample``, ``rig``, ``solve`` and
+    ``euler``.
     """
-    check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order)
+    check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order,
+                  clean=clean)
     rotation_order = check_rotation_order(rotation_order)
     clock = _Clock(timings)
-    sampled = resample_body(motion, body, fps=fps, max_gap_s=max_gap_s)
+    cleanup = None
+    source, slot = motion, body
+    if clean:
+        source, cleanup = clean_body(motion, body)
+        slot = 0
+    clock.lap("cleanup")
+    sampled = resample_body(source, slot, fps=fps, max_gap_s=max_gap_s)
+    del source
     clock.lap("resample")
     rig = build_rig(motion.joint_set, sampled.positions_m, profile=profile, units=units,
                     rotation_order=rotation_order, valid=sampled.valid)
@@ -117,7 +142,7 @@ def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: s
     del pose
     clock.lap("euler")
     return Converted(body=body, rig=rig, root_position=root_position, euler_deg=euler_deg,
-                     frame_time_s=1.0 / fps, report=report)
+                     frame_time_s=1.0 / fps, report=report, cleanup=cleanup)
 
 
 class _Clock:
@@ -153,7 +178,8 @@ def output_paths(out: str | os.PathLike, name: str, n_dancers: int) -> list[Path
 def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                   method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
                   fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
-                  overwrite: bool = False) -> Generator[tuple[float, str], None, list[Converted]]:
+                  clean: bool = CLEAN_DEFAULT, overwrite: bool = False
+                  ) -> Generator[tuple[float, str], None, list[Converted]]:
     """Convert every dancer of ``motion`` to a BVH file, one step at a time.
 
     Yields ``(fraction done 0..1, what comes next)`` before each dancer's
@@ -169,7 +195,8 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
     ``overwrite``: every path is checked before anything is written, and
     OutputExists names the first that exists.
     """
-    check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order)
+    check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order,
+                  clean=clean)
     bodies = dancers(motion)
     if not bodies:
         raise ConvertError("no usable skeleton: no dancer was tracked in any frame",
@@ -187,7 +214,7 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
     for k, (body, path) in enumerate(zip(bodies, paths)):
         yield 2 * k / steps, f"solving dancer {k + 1} of {len(bodies)}"
         converted = convert_body(motion, body, method=method, profile=profile, units=units, fps=fps,
-                                 rotation_order=rotation_order, max_gap_s=max_gap_s)
+                                 rotation_order=rotation_order, max_gap_s=max_gap_s, clean=clean)
         yield (2 * k + 1) / steps, f"writing {path.name}"
         write_bvh(path, converted.rig, converted.root_position, converted.euler_deg,
                   converted.frame_time_s, overwrite=overwrite)
@@ -199,7 +226,8 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
 def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                          method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
                          fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
-                         overwrite: bool = False, progress: Progress | None = None,
+                         clean: bool = CLEAN_DEFAULT, overwrite: bool = False,
+                         progress: Progress | None = None,
                          cancel: threading.Event | None = None) -> list[Converted]:
     """:func:`convert_steps` run to the end; returns the dancers with their paths.
 
@@ -209,7 +237,7 @@ def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | 
     """
     steps = convert_steps(motion, out, name=name, method=method, profile=profile, units=units,
                           fps=fps, rotation_order=rotation_order, max_gap_s=max_gap_s,
-                          overwrite=overwrite)
+                          clean=clean, overwrite=overwrite)
     try:
         while True:
             fraction, what = next(steps)

@@ -160,3 +160,27 @@ def clean_track(track: Track, *, steps: tuple[Step, ...] | None = None) -> tuple
         track, report = step(track)
         reports.append(report)
     return track, CleanupReport(tuple(reports))
+
+
+def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = None
+               ) -> tuple[Motion, CleanupReport]:
+    """Body slot ``body`` of ``motion`` cleaned, as a one-slot Motion on the same frames
+    (frame i is the same recorded frame), and what each step did.
+
+    The frames where the slot held nobody stay empty; frame values, floor
+    planes and metadata are kept.  ``steps`` as in :func:`clean_track`.
+    """
+    track, report = clean_track(track_of(motion, body), steps=steps)
+    seen = track.seen
+    positions = np.where(seen[..., None], track.positions_m, np.nan).astype(np.float32)
+    states = np.where(seen, track.states, NOT_TRACKED).astype(np.int8)
+    body_ids = np.where(seen.any(axis=1), motion.body_ids[:, body], 0).astype(motion.body_ids.dtype)
+    orientations = None
+    if motion.orientations_abs is not None and track.orientations_abs is not None:
+        orientations = track.orientations_abs[:, None].astype(np.float32)
+    cleaned = dataclasses.replace(
+        motion, positions_m=positions[:, None], states=states[:, None], body_ids=body_ids[:, None],
+        orientations_abs=orientations,
+        orientations_hier=None if motion.orientations_hier is None
+        else motion.orientations_hier[:, body:body + 1])
+    return cleaned, report
