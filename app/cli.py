@@ -24,7 +24,7 @@ import numpy as np
 from convert.errors import ConvertError, DancecapError, OutputExists
 from convert.motion import Motion
 from convert.names import dancer_number
-from convert.pipeline import METHODS, UNITS
+from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from kinect.recordings import FORMATS, open_recording, sniff
@@ -44,6 +44,12 @@ def _demo_take() -> Path:
 
 def _resolve_source(name: str) -> Path:
     return _demo_take() if name == "demo" else Path(name)
+
+
+def _on_off(text: str) -> bool:
+    if text not in ("on", "off"):
+        raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
+    return text == "on"
 
 
 def _speed(text: str) -> float | None:
@@ -254,7 +260,7 @@ def cmd_convert(args) -> int:
     from convert.pipeline import check_options, convert_to_bvh_files
 
     options = dict(method=args.method, profile=args.profile, units=args.units, fps=args.fps,
-                   rotation_order=args.rotation_order)
+                   rotation_order=args.rotation_order, clean=args.clean)
     check_options(**options)
     inputs = [_resolve_source(name) for name in args.inputs]
     out = _output_target(args.output, len(inputs))
@@ -266,8 +272,9 @@ def cmd_convert(args) -> int:
         except OutputExists as exc:
             raise CliError(f"{exc} (use --force to replace it)") from None
         for r in results:
+            cleaned = f"; cleanup: {r.cleanup.summary()}" if r.cleanup is not None else "; no cleanup"
             print(f"wrote {r.path} ({r.frames} frames at {1 / r.frame_time_s:g} fps, {args.method}, "
-                  f"{args.profile}, {args.units}; {r.report.summary()})", file=sys.stderr)
+                  f"{args.profile}, {args.units}; {r.report.summary()}{cleaned})", file=sys.stderr)
     return EXIT_OK
 
 
@@ -287,11 +294,27 @@ def cmd_check(args) -> int:
         number = dancer_number(args.bvh) or 1
     if not 1 <= number <= len(found):
         raise CliError(f"{source_path}: has {len(found)} dancer(s), not a dancer {number}")
-    report = check_bvh(bvh, motion, body=found[number - 1])
+    body = found[number - 1]
+    against, cleanup = motion, None
+    if args.clean:
+        from convert.cleanup import clean_body, corrections
+
+        # The solver is measured against what it was given: the cleaned motion.
+        against, steps = clean_body(motion, body)
+        cleanup = {"summary": steps.summary(), "moved": corrections(motion, body, against)}
+        body = 0
+    report = check_bvh(bvh, against, body=body)
     if args.json:
-        print(json.dumps(report.to_json()))
+        print(json.dumps({**report.to_json(), "cleanup": cleanup}))
     else:
         print(report.format())
+        if cleanup is None:
+            print("cleanup: off (measured against the recording as it is)")
+        else:
+            moved = cleanup["moved"]
+            print(f"cleanup (not the solver's error): {cleanup['summary'] or 'nothing to repair'}; "
+                  f"joints moved {moved['mean_mm']:.1f} mm on average from the recording "
+                  f"(p99 {moved['p99_mm']:.1f} mm, {100 * moved['moved_over_1cm']:.1f} % over 1 cm)")
     return EXIT_OK
 
 
@@ -322,6 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", type=Path, metavar="DIR",
                         help="folder for new takes and their BVH files (default: from the settings)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    def add_clean_option(p, what):
+        p.add_argument("--clean", type=_on_off, default=CLEAN_DEFAULT, metavar="on|off",
+                       help=f"{what} (default {'on' if CLEAN_DEFAULT else 'off'})")
 
     def add_input_options(p):
         p.add_argument("--from", dest="from_", choices=sorted(FORMATS), metavar="FORMAT",
@@ -371,6 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotation-order", type=_rotation_order, default="ZXY", metavar="ORDER",
                    help=f"rotation channel order: {', '.join(ROTATION_ORDERS)} (default ZXY)")
     p.add_argument("--force", action="store_true", help="replace existing BVH files")
+    add_clean_option(p, "repair the sensor's swaps, glitches, jitter, tilted floor and foot skate "
+                        "before converting (off: the exact conversion of the recording)")
     add_input_options(p)
     p.set_defaults(run=cmd_convert)
 
@@ -381,6 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dancer", type=int, metavar="K",
                    help="which dancer of the input (default: from the _dancerK file name, else 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_clean_option(p, "measure against the cleaned recording, as convert made the BVH from it, "
+                        "and report the cleanup's corrections apart (off: against the raw recording)")
     add_input_options(p)
     p.set_defaults(run=cmd_check)
     return parser

@@ -184,3 +184,19 @@ def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = No
         orientations_hier=None if motion.orientations_hier is None
         else motion.orientations_hier[:, body:body + 1])
     return cleaned, report
+
+
+def corrections(motion: Motion, body: int, cleaned: Motion) -> dict:
+    """How far cleanup moved one dancer's joints from what was recorded, over the samples
+    seen in both: ``{"samples", "mean_mm", "p99_mm", "max_mm", "moved_over_1cm"}``
+    (``moved_over_1cm`` a fraction).  ``cleaned`` is :func:`clean_body`'s motion for
+    ``body``; a levelled floor counts as a correction, as it is one."""
+    raw = track_of(motion, body)
+    done = track_of(cleaned, 0)
+    both = raw.seen & done.seen
+    moved_mm = 1000.0 * np.linalg.norm(done.positions_m[both] - raw.positions_m[both], axis=-1)
+    if moved_mm.size == 0:
+        return {"samples": 0, "mean_mm": 0.0, "p99_mm": 0.0, "max_mm": 0.0, "moved_over_1cm": 0.0}
+    return {"samples": int(moved_mm.size), "mean_mm": float(moved_mm.mean()),
+            "p99_mm": float(np.percentile(moved_mm, 99)), "max_mm": float(moved_mm.max()),
+            "moved_over_1cm": float(np.mean(moved_mm > 10.0))}
