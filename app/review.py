@@ -33,7 +33,7 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.palette import body_hex
-from app.settings import Settings, conversion_fields, folder_field
+from app.settings import ConversionFields, Settings, folder_field
 from app.text import body_label, format_clock
 from app.workers import (WorkerBug, WorkerProgress, conversion_worker, error_line, fill_summary,
                          start_worker)
@@ -127,17 +127,11 @@ class ExportDialog(QtWidgets.QDialog):
         self.setWindowTitle("Export BVH")
         form = QtWidgets.QFormLayout(self)
 
-        fields = conversion_fields(settings)
-        self.method, self.profile, self.units = fields["method"], fields["profile"], fields["units"]
-        self.fps, self.rotation_order = fields["fps"], fields["rotation_order"]
+        self.conversion = ConversionFields(settings)
         row, self.folder_edit = folder_field(folder if folder is not None else settings.output_dir,
                                              "Folder for the BVH files", self)
 
-        form.addRow("Method", self.method)
-        form.addRow("Profile", self.profile)
-        form.addRow("Units", self.units)
-        form.addRow("Frame rate", self.fps)
-        form.addRow("Rotation order", self.rotation_order)
+        self.conversion.add_rows(form)
         form.addRow("Output folder", row)
         buttons = QtWidgets.QDialogButtonBox(QtWidgets.QDialogButtonBox.StandardButton.Ok
                                              | QtWidgets.QDialogButtonBox.StandardButton.Cancel)
@@ -146,9 +140,7 @@ class ExportDialog(QtWidgets.QDialog):
         form.addRow(buttons)
 
     def options(self) -> dict:
-        return dict(method=self.method.currentText(), profile=self.profile.currentText(),
-                    units=self.units.currentText(), fps=self.fps.value(),
-                    rotation_order=self.rotation_order.currentText())
+        return self.conversion.options()
 
     def folder(self) -> Path:
         return Path(self.folder_edit.text().strip()).expanduser()

@@ -20,7 +20,7 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QDialog, QDialogButtonBox, 
                                QSpinBox, QWidget)
 
 from convert.errors import ConvertError
-from convert.pipeline import METHODS, UNITS
+from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 
@@ -161,6 +161,8 @@ class Settings(QObject):
     last_source = _Setting(_text, "demo")
     pending_conversions = _Setting(_paths, list, store=json.dumps)
     follow_dancers = _Setting(_bool, False)
+    clean = _Setting(_bool, CLEAN_DEFAULT)
+    live_filter = _Setting(_bool, True)
 
     def __init__(self, qsettings: QSettings | None = None, parent=None):
         super().__init__(parent)
@@ -169,38 +171,63 @@ class Settings(QObject):
     def conversion_options(self) -> dict:
         """The keyword options of :func:`convert.pipeline.convert_to_bvh_files`."""
         return dict(method=self.method, profile=self.profile, units=self.units,
-                    rotation_order=self.rotation_order, fps=self.fps_out)
+                    rotation_order=self.rotation_order, fps=self.fps_out, clean=self.clean)
 
 
-def conversion_fields(settings: Settings) -> dict[str, QWidget]:
-    """Editors for the conversion options, set from ``settings``.
+class ConversionFields:
+    """Editors for the conversion options, set from ``settings``: the one set that the
+    settings dialog and the export dialog both lay out (:meth:`add_rows`) and read
+    (:meth:`options`).
 
-    Keys ``method``, ``profile``, ``units``, ``rotation_order`` (combo boxes)
-    and ``fps`` (a spin box); both the settings dialog and the export dialog
-    lay them out.
+    Attributes ``method``, ``profile``, ``units``, ``rotation_order`` (combo
+    boxes), ``fps`` (a spin box) and ``clean`` (a check box).
     """
-    def combo(options, current, tip=""):
-        box = QComboBox()
-        box.addItems(list(options))
-        box.setCurrentText(current)
-        box.setToolTip(tip)
-        return box
 
-    fps = QDoubleSpinBox()
-    fps.setRange(1.0, 240.0)
-    fps.setDecimals(2)
-    fps.setSuffix(" fps")
-    fps.setValue(settings.fps_out)
-    return {
-        "method": combo(METHODS, settings.method,
-                        "exact: solved rotations; paper: the published method"),
-        "profile": combo(PROFILES, settings.profile,
-                         "motionbuilder: HumanIK joint names and a T-pose; "
-                         "kinect: the sensor's own joint names"),
-        "units": combo(UNITS, settings.units),
-        "rotation_order": combo(ROTATION_ORDERS, settings.rotation_order),
-        "fps": fps,
-    }
+    def __init__(self, settings: Settings):
+        def combo(options, current, tip=""):
+            box = QComboBox()
+            box.addItems(list(options))
+            box.setCurrentText(current)
+            box.setToolTip(tip)
+            return box
+
+        self.method = combo(METHODS, settings.method,
+                            "exact: solved rotations; paper: the published method")
+        self.profile = combo(PROFILES, settings.profile,
+                             "motionbuilder: HumanIK joint names and a T-pose; "
+                             "kinect: the sensor's own joint names")
+        self.units = combo(UNITS, settings.units)
+        self.rotation_order = combo(ROTATION_ORDERS, settings.rotation_order)
+        self.fps = QDoubleSpinBox()
+        self.fps.setRange(1.0, 240.0)
+        self.fps.setDecimals(2)
+        self.fps.setSuffix(" fps")
+        self.fps.setValue(settings.fps_out)
+        self.clean = QCheckBox("Clean up the motion first")
+        self.clean.setToolTip("Repair what the sensor got wrong (left/right swaps, glitches, jitter, "
+                              "a tilted floor, skating feet); off: the exact conversion of the "
+                              "recording")
+        self.clean.setChecked(settings.clean)
+
+    def add_rows(self, form: QFormLayout) -> None:
+        for label, widget in (("Method", self.method), ("Profile", self.profile),
+                              ("Units", self.units), ("Frame rate", self.fps),
+                              ("Rotation order", self.rotation_order), ("Cleanup", self.clean)):
+            form.addRow(label, widget)
+
+    def options(self) -> dict:
+        """The keyword options of :func:`convert.pipeline.convert_to_bvh_files`."""
+        return dict(method=self.method.currentText(), profile=self.profile.currentText(),
+                    units=self.units.currentText(), fps=self.fps.value(),
+                    rotation_order=self.rotation_order.currentText(),
+                    clean=self.clean.isChecked())
+
+    def store(self, settings: Settings) -> None:
+        """Write the options shown into ``settings``."""
+        options = self.options()
+        settings.method, settings.profile = options["method"], options["profile"]
+        settings.units, settings.rotation_order = options["units"], options["rotation_order"]
+        settings.fps_out, settings.clean = options["fps"], options["clean"]
 
 
 def folder_field(path: Path, title: str, parent: QWidget) -> tuple[QWidget, QLineEdit]:
@@ -238,10 +265,7 @@ class SettingsDialog(QDialog):
         self.setWindowTitle("dancecap settings")
         form = QFormLayout(self)
 
-        fields = conversion_fields(settings)
-        self.profile, self.units = fields["profile"], fields["units"]
-        self.method, self.rotation_order = fields["method"], fields["rotation_order"]
-        self.fps_out = fields["fps"]
+        self.conversion = ConversionFields(settings)
         self.countdown_s = QSpinBox()
         self.countdown_s.setRange(0, MAX_COUNTDOWN_S)
         self.countdown_s.setSuffix(" s")
@@ -260,11 +284,10 @@ class SettingsDialog(QDialog):
         folder, self.output_dir = folder_field(takes_dir or settings.output_dir,
                                                "Folder for takes and BVH files", self)
         self.output_dir.setToolTip("Where takes and their BVH files go; created if missing")
-        form.addRow("BVH profile", self.profile)
-        form.addRow("Units", self.units)
-        form.addRow("Method", self.method)
-        form.addRow("Rotation order", self.rotation_order)
-        form.addRow("BVH frame rate", self.fps_out)
+        self.live_filter = QCheckBox("Smooth the live view (display only; takes keep every raw frame)")
+        self.live_filter.setChecked(settings.live_filter)
+        self.conversion.add_rows(form)
+        form.addRow("Live view", self.live_filter)
         form.addRow("Countdown", self.countdown_s)
         form.addRow("", self.beep)
         form.addRow("Auto-start", self.auto_start)
@@ -278,11 +301,8 @@ class SettingsDialog(QDialog):
 
     def accept(self) -> None:
         s = self.settings
-        s.profile = self.profile.currentText()
-        s.units = self.units.currentText()
-        s.method = self.method.currentText()
-        s.rotation_order = self.rotation_order.currentText()
-        s.fps_out = self.fps_out.value()
+        self.conversion.store(s)
+        s.live_filter = self.live_filter.isChecked()
         s.countdown_s = self.countdown_s.value()
         s.beep = self.beep.isChecked()
         s.auto_start = self.auto_start.isChecked()

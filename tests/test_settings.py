@@ -13,14 +13,16 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QSettings  # noqa: E402
 
 from app.settings import Settings, SettingsDialog  # noqa: E402
+from convert.pipeline import CLEAN_DEFAULT  # noqa: E402
 
 DEFAULTS = dict(profile="motionbuilder", units="cm", method="exact", rotation_order="ZXY",
                 fps_out=30.0, countdown_s=3, beep=True, auto_start=False, auto_stop_s=0.0,
-                last_source="demo", pending_conversions=[], follow_dancers=False)
+                last_source="demo", pending_conversions=[], follow_dancers=False,
+                clean=CLEAN_DEFAULT, live_filter=True)
 CHANGED = dict(profile="kinect", units="m", method="paper", rotation_order="XYZ", fps_out=60.0,
                countdown_s=5, beep=False, auto_start=True, auto_stop_s=2.5,
                last_source="/data/take.ktake", pending_conversions=["/data/a, b.ktake"],
-               follow_dancers=True)
+               follow_dancers=True, clean=not CLEAN_DEFAULT, live_filter=False)
 
 
 def ini_settings(path: Path) -> Settings:
@@ -33,7 +35,7 @@ def test_defaults(qapp, tmp_path):
     assert s.output_dir == platformdirs.user_data_path("dancecap") / "takes"
     assert set(Settings.NAMES) == set(DEFAULTS) | {"output_dir"}
     assert s.conversion_options() == dict(method="exact", profile="motionbuilder", units="cm",
-                                          rotation_order="ZXY", fps=30.0)
+                                          rotation_order="ZXY", fps=30.0, clean=CLEAN_DEFAULT)
 
 
 def test_changes_persist_across_a_new_settings_on_the_same_file(qapp, tmp_path):
@@ -96,11 +98,14 @@ def test_the_dialog_edits_every_setting_on_ok_only(qtbot, tmp_path):
     dialog = SettingsDialog(s)
     qtbot.addWidget(dialog)
     assert dialog.countdown_s.value() == 3 and dialog.output_dir.text() == str(s.output_dir)
-    dialog.profile.setCurrentText("kinect")
-    dialog.units.setCurrentText("m")
-    dialog.method.setCurrentText("paper")
-    dialog.rotation_order.setCurrentText("XYZ")
-    dialog.fps_out.setValue(60)
+    dialog.conversion.profile.setCurrentText("kinect")
+    dialog.conversion.units.setCurrentText("m")
+    dialog.conversion.method.setCurrentText("paper")
+    dialog.conversion.rotation_order.setCurrentText("XYZ")
+    dialog.conversion.fps.setValue(60)
+    dialog.conversion.clean.setChecked(not CHANGED["clean"])
+    dialog.conversion.clean.setChecked(CHANGED["clean"])
+    dialog.live_filter.setChecked(CHANGED["live_filter"])
     dialog.countdown_s.setValue(5)
     dialog.beep.setChecked(False)
     dialog.auto_start.setChecked(True)
