@@ -9,9 +9,12 @@ memory-mapped from disk, :func:`convert.pipeline.convert_body`, then
 counts the take's mapped pages too) is its own; reading the BVH back is timed
 in another child.  Prints frames/s for each step and the targets: the whole
 conversion (resample, rig, solve, Euler angles, write) <= 2 s, its peak
-memory <= 400 MB.
+memory <= 400 MB; with cleanup (``--clean on``, or ``both``, the default,
+which also times the exact method with cleanup) the cleanup's own time
+<= 3 s and the peak still <= 400 MB.
 
     .venv/bin/python benchmarks/bench_convert.py [--frames N] [--method exact|paper] [--dropout F]
+                                                 [--clean on|off|both]
 
 ``--dropout 0.02`` loses every joint but the root in 2 % of frames, each
 independently, so that resampling interpolates each joint on its own.
@@ -33,7 +36,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-STEPS = ("resample", "rig", "solve", "euler", "write")
+STEPS = ("cleanup", "resample", "rig", "solve", "euler", "write")
 
 
 def peak_mb() -> float:
@@ -63,7 +66,7 @@ def synthetic_take(frames: int, dropout: float = 0.0):
     return motion
 
 
-def convert_child(take_path: str, method: str, out: str) -> dict:
+def convert_child(take_path: str, method: str, clean: str, out: str) -> dict:
     from convert.bvh import write_bvh
     from convert.pipeline import convert_body
     from kinect.take import open_take
@@ -71,7 +74,7 @@ def convert_child(take_path: str, method: str, out: str) -> dict:
     motion = open_take(take_path).motion
     before = peak_mb()
     timings: dict[str, float] = {}
-    converted = convert_body(motion, 0, method=method, timings=timings)
+    converted = convert_body(motion, 0, method=method, clean=clean == "on", timings=timings)
     t0 = time.perf_counter()
     write_bvh(out, converted.rig, converted.root_position, converted.euler_deg,
               converted.frame_time_s, overwrite=True)
@@ -102,7 +105,10 @@ def main() -> int:
     parser.add_argument("--method", choices=("exact", "paper"), action="append")
     parser.add_argument("--dropout", type=float, default=0.0,
                         help="fraction of frames in which each joint is lost (default 0)")
-    parser.add_argument("--convert-child", nargs=3, help=argparse.SUPPRESS)
+    parser.add_argument("--clean", choices=("on", "off", "both"), default="both",
+                        help="convert with cleanup, without, or both (default; the exact method "
+                             "only is timed with cleanup)")
+    parser.add_argument("--convert-child", nargs=4, help=argparse.SUPPRESS)
     parser.add_argument("--read-child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.convert_child:
@@ -117,21 +123,31 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         take = Path(tmp) / "synthetic-1h.ktake"
         write_take(take, synthetic_take(args.frames, args.dropout))
-        for method in args.method or ["exact", "paper"]:
-            out = str(Path(tmp) / f"{method}.bvh")
-            r = run_child("--convert-child", str(take), method, out)
+        runs = [(m, "off") for m in args.method or ["exact", "paper"]] if args.clean != "on" else []
+        if args.clean != "off":
+            runs += [(m, "on") for m in args.method or ["exact"]]
+        for method, clean in runs:
+            out = str(Path(tmp) / f"{method}-{clean}.bvh")
+            r = run_child("--convert-child", str(take), method, clean, out)
             read = run_child("--read-child", out)
             f, t = r["frames"], r["timings"]
             total = sum(t[step] for step in STEPS)
-            print(f"{method}: {f} frames, {r['joints']} BVH joints, {r['bvh_mb']:.0f} MB of BVH")
+            print(f"{method}, cleanup {clean}: {f} frames, {r['joints']} BVH joints, "
+                  f"{r['bvh_mb']:.0f} MB of BVH")
             for step in STEPS:
-                print(f"  {step:<9}{t[step]:7.3f} s  {f / t[step]:12,.0f} frames/s")
-            print(f"  convert  {total:7.3f} s  {f / total:12,.0f} frames/s  (the steps above; target <= 2 s)")
+                if step == "cleanup" and clean == "off":
+                    continue
+                print(f"  {step:<9}{t[step]:7.3f} s  {f / max(t[step], 1e-9):12,.0f} frames/s")
+            without = total - t["cleanup"]
+            print(f"  convert  {total:7.3f} s  {f / total:12,.0f} frames/s  (the steps above; target "
+                  + ("<= 2 s)" if clean == "off" else
+                     f"<= 2 s without cleanup, {without:.3f} s here; cleanup adds "
+                     f"{t['cleanup']:.3f} s, target <= 3 s)"))
             print(f"  peak memory converting: {r['peak_mb']:.0f} MB, of which {r['before_mb']:.0f} MB "
                   f"before (Python, numpy, scipy, the opened take) (target <= 400 MB)")
             print(f"  read     {read['read_s']:7.3f} s  {f / read['read_s']:12,.0f} frames/s  "
                   f"(peak memory {read['peak_mb']:.0f} MB)")
-            ok &= total <= 2.0 and r["peak_mb"] <= 400
+            ok &= without <= 2.0 and t["cleanup"] <= 3.0 and r["peak_mb"] <= 400
     return 0 if ok else 1
 
 
