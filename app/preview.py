@@ -42,7 +42,7 @@ from convert.reconstruct import BvhReconstruction, LiveSolver, joint_errors_m
 from convert.skeleton import JOINT_SETS, JointSet
 from convert.timing import dancers
 
-RAW, RECONSTRUCTED = "raw", "reconstructed"
+RAW, CLEANED, RECONSTRUCTED = "raw", "cleaned", "reconstructed"
 LIVE_PAINT_MS = 33  # the sensor's 30 fps; the solve is the expensive part
 TABLE_MIN_ROWS = 3
 TABLE_MAX_SHARE = 1 / 3  # of the pane's height, when the table must give way to the views
@@ -101,7 +101,8 @@ class PreviewPane(QtWidgets.QWidget):
         self._recorded: dict[int, BvhReconstruction] = {}
         self._live_failed = False
         # What was drawn last (frame, reconstructed, bodies), redrawn when Overlay toggles.
-        self._last_drawn: tuple[Frame, np.ndarray, list[int]] | None = None
+        self._last_drawn: tuple[Frame, np.ndarray, list[int], np.ndarray | None] | None = None
+        self._cleaned: dict[int, np.ndarray] = {}
         self._live_timer = QtCore.QTimer(self)
         self._live_timer.setInterval(LIVE_PAINT_MS)
         self._live_timer.timeout.connect(self._paint_live)
@@ -207,10 +208,12 @@ class PreviewPane(QtWidgets.QWidget):
         self._live_failed = False
         self._motion = None
         self._recorded = {}
+        self._cleaned = {}
         self._last_drawn = None
         self.errors_m = None
         self.status.clear()
         for view in (self.raw_view, self.reconstructed_view):
+            view.clear_layer(CLEANED)
             view.clear_layer(RAW)
             view.clear_layer(RECONSTRUCTED)
         self.table.setRowCount(0)
@@ -270,6 +273,21 @@ class PreviewPane(QtWidgets.QWidget):
         if problems:
             self._show_error("; ".join(problems))
 
+    def set_cleaned(self, motion: Motion, cleaned_m: dict[int, np.ndarray] | None,
+                    summary: str = "") -> None:
+        """The cleaned motion of the recording under review: ``cleaned_m`` maps a body
+        slot to its cleaned positions (frames, joints, 3), on ``motion``'s frames
+        (None: none).  The raw view draws it as the ``cleaned`` layer, and the BVH's
+        errors are measured against it, as the BVH was made from it; ``summary`` says
+        what cleanup repaired.  Ignored if ``motion`` is no longer the one shown."""
+        if motion is not self._motion:
+            return
+        self._cleaned = dict(cleaned_m) if cleaned_m else {}
+        if summary:
+            self.status.setText(f"{self.status.text()}; errors against the cleaned motion "
+                                f"(cleanup: {summary})")
+        self.show_recorded(self._recorded_index)
+
     def show_recorded(self, frame_index: int) -> None:
         """Draw motion frame ``frame_index`` and the BVH frames at the same time."""
         motion = self._motion
@@ -281,7 +299,12 @@ class PreviewPane(QtWidgets.QWidget):
         reconstructed = np.full(frame.positions_m.shape, np.nan)
         for body, rec in self._recorded.items():
             reconstructed[body] = rec.positions_m[rec.frame_at(since_start_s)]
-        self._draw(frame, reconstructed, have=list(self._recorded))
+        cleaned = None
+        if self._cleaned:
+            cleaned = np.full(frame.positions_m.shape, np.nan)
+            for body, positions in self._cleaned.items():
+                cleaned[body] = positions[frame_index]
+        self._draw(frame, reconstructed, have=list(self._recorded), cleaned_m=cleaned)
 
     # -- drawing ------------------------------------------------------------------------------
 
@@ -322,16 +345,26 @@ class PreviewPane(QtWidgets.QWidget):
             profile = "kinect"
         return LiveSolver(self.joint_set, profile=profile, units=self.units)
 
-    def _draw(self, frame: Frame, reconstructed_m: np.ndarray, *, have: list[int]) -> None:
-        """Both layers and the table; ``have`` are the body slots with a reconstruction."""
+    def _draw(self, frame: Frame, reconstructed_m: np.ndarray, *, have: list[int],
+              cleaned_m: np.ndarray | None = None) -> None:
+        """The layers and the table; ``have`` are the body slots with a reconstruction;
+        ``cleaned_m`` (bodies, joints, 3), when given, is what the errors are measured
+        against (where finite) and is drawn over the raw joints."""
         parents = self.joint_set.parents
         raw = np.asarray(frame.positions_m, dtype=np.float64)
         seen = (frame.states != NOT_TRACKED) & np.isfinite(raw).all(axis=-1)
-        errors = joint_errors_m(np.where(seen[..., None], raw, np.nan), reconstructed_m)
+        reference = np.where(seen[..., None], raw, np.nan)
+        if cleaned_m is not None:
+            reference = np.where(np.isfinite(cleaned_m), cleaned_m, reference)
+        errors = joint_errors_m(reference, reconstructed_m)
         self.errors_m = errors
-        self._last_drawn = (frame, reconstructed_m, have)
+        self._last_drawn = (frame, reconstructed_m, have, cleaned_m)
         names = self.joint_set.names
         self.raw_view.set_layer(RAW, parents, frame.positions_m, frame.states, joint_names=names)
+        if cleaned_m is not None:
+            self.raw_view.set_layer(CLEANED, parents, cleaned_m, joint_names=names)
+        else:
+            self.raw_view.clear_layer(CLEANED)
         target = self.raw_view if self.overlay else self.reconstructed_view
         other = self.reconstructed_view if self.overlay else self.raw_view
         other.clear_layer(RECONSTRUCTED)
@@ -351,8 +384,8 @@ class PreviewPane(QtWidgets.QWidget):
             view.set_body_names(names)
         self._fit_dancer_column()
         if self._last_drawn is not None:
-            frame, reconstructed_m, have = self._last_drawn
-            self._draw(frame, reconstructed_m, have=have)
+            frame, reconstructed_m, have, cleaned_m = self._last_drawn
+            self._draw(frame, reconstructed_m, have=have, cleaned_m=cleaned_m)
 
     def _fit_dancer_column(self) -> None:
         # Fixed, not ResizeToContents: that re-measures every row on each setText.
@@ -403,8 +436,8 @@ class PreviewPane(QtWidgets.QWidget):
         self.raw_title.setText("raw joints + reconstructed from BVH" if overlay else "raw joints")
         # Redraw at once, so a paused review does not wait for the next frame.
         if self._last_drawn is not None:
-            frame, reconstructed_m, have = self._last_drawn
-            self._draw(frame, reconstructed_m, have=have)
+            frame, reconstructed_m, have, cleaned_m = self._last_drawn
+            self._draw(frame, reconstructed_m, have=have, cleaned_m=cleaned_m)
 
     def _show_error(self, message: str) -> None:
         """One line naming the file and the place; non-modal, so playback and capture go on."""

@@ -49,6 +49,8 @@ log = logging.getLogger(__name__)
 SPEEDS = (0.25, 0.5, 1.0, 1.5, 2.0, 4.0)
 TICK_MS = 16  # ~60 Hz: finer than any sensor's frame rate
 AXIS_PENS = (("x", (235, 87, 87)), ("y", (111, 207, 151)), ("z", (86, 156, 240)))
+MARK_COLORS = {"swap": (213, 94, 0), "glitch": (230, 159, 0), "filled": (140, 145, 155)}
+MARK_OTHER_COLOR = (200, 200, 210)
 MARKER_PEN = pg.mkPen((250, 250, 250), width=2)
 BANNER_STYLE = ("QLabel { background: #1d4f7a; color: white; font-weight: bold;"
                 " padding: 4px 8px; border-radius: 3px; }")
@@ -207,6 +209,13 @@ class ReviewPane(QtWidgets.QWidget):
         icon = QtWidgets.QStyle.StandardPixmap
         self.banner = QtWidgets.QLabel()
         self.banner.setStyleSheet(BANNER_STYLE)
+        self.cleanup_label = QtWidgets.QLabel()
+        self.cleanup_label.setWordWrap(True)
+        self.cleanup_label.setToolTip("What cleanup repaired in this recording; the lines in the "
+                                      "plot mark where (red: left/right swap, amber: glitch, "
+                                      "grey: filled)")
+        self.cleanup_label.hide()
+        self._mark_items: list = []
         self.units_box = QtWidgets.QComboBox()
         self.units_box.setToolTip("The units the BVH file's numbers are in (auto: guessed "
                                   "from the skeleton's size)")
@@ -292,6 +301,7 @@ class ReviewPane(QtWidgets.QWidget):
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(4, 4, 4, 4)
         layout.addLayout(banner_row)
+        layout.addWidget(self.cleanup_label)
         layout.addLayout(transport)
         layout.addLayout(selectors)
         layout.addWidget(self.plot, 1)
@@ -371,11 +381,40 @@ class ReviewPane(QtWidgets.QWidget):
         self.body_box.setVisible(self.body_box.count() > 1)
         self._set_banner(motion, path)
         self._set_units_choice(motion, bvh_units)
+        self.set_marks([])
         self._update_plot()
         self._update_controls()
         if motion is not None and self.isVisible():
             # The keys act on what the user just opened.
             self.setFocus(QtCore.Qt.FocusReason.OtherFocusReason)
+
+    def set_marks(self, marks: list[tuple[int, str]], summary: str = "") -> None:
+        """Mark on the timeline where cleanup repaired the motion: ``marks`` are
+        (frame index, what) pairs ("swap", "glitch", "filled", ...), drawn as thin
+        lines in the plot in :data:`MARK_COLORS`; ``summary`` (what cleanup did)
+        is shown under the banner."""
+        for item in self._mark_items:
+            self.plot.removeItem(item)
+        self._mark_items = []
+        motion = self._motion
+        self.cleanup_label.setText(f"Cleanup: {summary}" if summary else "")
+        self.cleanup_label.setVisible(bool(summary))
+        if motion is None or motion.n_frames == 0:
+            return
+        times_rel_s = motion.times_s - motion.times_s[0]
+        for frame, kind in marks:
+            if 0 <= frame < motion.n_frames:
+                line = pg.InfiniteLine(pos=float(times_rel_s[frame]), angle=90, movable=False,
+                                       pen=pg.mkPen(MARK_COLORS.get(kind, MARK_OTHER_COLOR), width=1))
+                line.setToolTip(f"{kind} repaired at {format_clock(times_rel_s[frame])}")
+                line.setZValue(-10)  # under the curves and the time marker
+                self.plot.addItem(line)
+                self._mark_items.append(line)
+
+    @property
+    def marks_shown(self) -> list[tuple[float, str]]:
+        """(time since the first frame, tooltip) of each repair mark drawn."""
+        return [(line.value(), line.toolTip()) for line in self._mark_items]
 
     def _set_banner(self, motion: Motion | None, path: str | Path | None) -> None:
         if motion is None:

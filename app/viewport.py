@@ -93,6 +93,7 @@ class LayerStyle:
 LAYER_STYLES: dict[str, LayerStyle] = {
     "raw": LayerStyle(tint=0.0, bone_width_px=3.0),
     "reconstructed": LayerStyle(tint=0.5, bone_width_px=2.0),  # paler and thinner
+    "cleaned": LayerStyle(tint=0.8, bone_width_px=1.5),        # almost white, over the raw
 }
 OTHER_LAYER_STYLE = LayerStyle(tint=0.25, bone_width_px=2.0)
 

@@ -18,6 +18,7 @@ What the window guarantees a studio:
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from PySide6 import QtCore, QtGui, QtWidgets
@@ -31,10 +32,12 @@ from app.settings import Settings, SettingsDialog
 from app.takes import TakesList
 from app.text import format_clock
 from app.viewport import ARMED, COUNTDOWN, IDLE, RECORDING, WAITING, SkeletonView
-from app.workers import error_line
+from app.workers import WorkerBug, cleanup_worker, error_line, start_worker, wait_for_workers
 from convert.errors import DancecapError
 from kinect.recordings import open_recording
 from kinect.session import AutoState
+
+log = logging.getLogger(__name__)
 
 PAINT_INTERVAL_MS = 15          # ~60 Hz: the display rate, not the sensor's
 OPEN_FILTER = ("Recordings (*.ktake *.bvh *.txt *.csv);;Takes (*.ktake);;BVH (*.bvh);;All files (*)")
@@ -65,6 +68,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._review_units: str | None = None
         self._quitting = False
         self._quit_progress: QtWidgets.QProgressDialog | None = None
+        self._cleanup_worker = None
         self.setWindowTitle("dancecap")
         self.setMinimumSize(*MIN_WINDOW_SIZE)
         self.resize(1280, 800)
@@ -379,11 +383,49 @@ class MainWindow(QtWidgets.QMainWindow):
         self.preview.set_joint_set(motion.joint_set)
         self.preview.set_body_names(names)
         self.preview.set_recorded(motion, bvh_files_of(path))
+        self._start_review_cleanup(motion)
         self._show_review_frame(0)
         self.live_view.reset_view()
         self._update_status()
         self.review.setFocus()  # the playback keys work at once
         return True
+
+    def _start_review_cleanup(self, motion) -> None:
+        """With cleanup on, clean the recording under review in the background, as a
+        conversion would: the preview then measures the BVH against it and the timeline
+        marks the repairs."""
+        self._stop_review_cleanup()
+        if not self.settings.clean or motion.n_frames == 0:
+            return
+        worker = cleanup_worker(motion)
+        # Bound methods of this QObject, so that Qt queues the worker's signals to the UI thread.
+        worker.returned.connect(self._review_cleaned)
+        worker.errored.connect(self._review_cleanup_failed)
+        self._cleanup_worker = worker
+        start_worker(worker)
+
+    def _stop_review_cleanup(self) -> None:
+        worker, self._cleanup_worker = self._cleanup_worker, None
+        if worker is not None:
+            worker.quit()
+
+    def _review_cleaned(self, result: tuple) -> None:
+        motion, results = result
+        if self.review.motion is not motion:
+            return  # another recording is under review now
+        summaries = [f"dancer {k}: {report.summary() or 'nothing to repair'}"
+                     for k, (_, report) in enumerate(results.values(), 1)]
+        summary = "; ".join(summaries)
+        marks = sorted(m for _, report in results.values() for m in report.marks)
+        self.preview.set_cleaned(motion, {body: positions for body, (positions, _) in results.items()},
+                                 summary)
+        self.review.set_marks(marks, summary)
+
+    def _review_cleanup_failed(self, exc: Exception) -> None:
+        if isinstance(exc, WorkerBug):
+            log.error("cleanup failed: %s", exc.traceback)
+        self.statusBar().showMessage(f"Cleanup of the recording failed: {error_line(exc, 'review')}",
+                                     15000)
 
     def _review_units_changed(self, units: str) -> None:
         if self._reviewing is not None:
@@ -393,6 +435,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if self._reviewing is None:
             return
         self.review.pause()
+        self._stop_review_cleanup()
         self._reviewing = None
         self.review.setVisible(False)
         self.back_to_live_action.setVisible(False)
@@ -554,8 +597,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self._quitting = True
         self._paint_timer.stop()
         self._status_timer.stop()
+        self._stop_review_cleanup()
         self.review.shutdown()
         self.controller.shutdown()
+        wait_for_workers()
         super().closeEvent(event)
 
     def _convert_then_quit(self) -> None:

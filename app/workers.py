@@ -92,6 +92,32 @@ def _convert(recording, out: Path, name: str, options: dict, overwrite: bool):
         raise WorkerBug(exc) from exc
 
 
+@thread_worker(start_thread=False, ignore_errors=True)
+def _clean(motion: Motion):
+    from convert.cleanup import clean_body
+    from convert.timing import dancers
+
+    try:
+        bodies = dancers(motion)
+        results = {}
+        for k, body in enumerate(bodies):
+            yield Progress(k / max(len(bodies), 1), f"cleaning dancer {k + 1} of {len(bodies)}")
+            cleaned, report = clean_body(motion, body)
+            results[body] = (cleaned.positions_m[:, 0], report)
+        return motion, results
+    except DancecapError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
+        raise WorkerBug(exc) from exc
+
+
+def cleanup_worker(motion: Motion) -> GeneratorWorker:
+    """A worker (not started) cleaning every dancer of ``motion`` as a conversion would
+    (:func:`convert.cleanup.clean_body`); returns ``(motion, {body slot: (cleaned
+    positions (frames, joints, 3), CleanupReport)})``, on ``motion``'s frames."""
+    return _clean(motion)
+
+
 def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathLike, *, name: str,
                       options: dict, overwrite: bool = False) -> GeneratorWorker:
     """A worker (not started) converting ``recording`` to BVH files in folder ``out``.

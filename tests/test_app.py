@@ -493,3 +493,28 @@ def test_file_menu_opens_the_takes_folder(qtbot, window, monkeypatch):
     monkeypatch.setattr(QtGui.QDesktopServices, "openUrl", lambda url: False)
     action.trigger()
     assert "no file manager" in window.last_error and str(window.controller.takes_dir) in window.last_error
+
+
+def test_review_with_cleanup_shows_the_cleaned_layer_and_marks_the_repairs(qtbot, window, tmp_path,
+                                                                         monkeypatch):
+    from convert import cleanup
+    from convert.cleanup import StepReport
+    from resources import DEMO_TAKE
+
+    def nudge(track):  # a stand-in step: moves every joint 1 cm and repairs frame 30
+        moved = track.positions_m + [0.01, 0.0, 0.0]
+        return track.replace(positions_m=moved), StepReport("nudge", "1 glitch replaced",
+                                                            marks=((30, "glitch"),))
+
+    monkeypatch.setattr(cleanup, "default_steps", lambda: (nudge,))
+    window.settings.clean = True
+    take = tmp_path / "duet.ktake"
+    write_take(take, open_take(DEMO_TAKE).motion)
+    assert window.open_for_review(take)
+    qtbot.waitUntil(lambda: bool(window.review.marks_shown), timeout=TIMEOUT_MS)
+    marks = window.review.marks_shown
+    assert len(marks) == 2 and all("glitch repaired" in tip for _, tip in marks)  # one per dancer
+    assert "1 glitch replaced" in window.review.cleanup_label.text()
+    assert "cleaned" in window.preview.raw_view.layer_names()
+    window.back_to_live()
+    assert "cleaned" not in window.preview.raw_view.layer_names()
