@@ -85,16 +85,28 @@ QUICK_S = 6.0
 
 # --- converting --------------------------------------------------------------------------------
 
-def load_steps(names: list[str]) -> tuple[tuple, list[str]]:
-    """The step functions called ``names`` that exist, and the names of those that do not."""
+def add_steps_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--steps", help=f"only these cleanup steps, in order ({','.join(STEPS)})")
+
+
+def chosen_steps(parser: argparse.ArgumentParser, option: str | None) -> tuple | None:
+    """The step functions ``--steps`` names (every step by default) that exist, after
+    saying which do not; None for the whole default cleanup, when it is all there (the
+    pipeline's own ``clean=True`` and :func:`convert.cleanup.clean_track` run it)."""
+    wanted = option.split(",") if option else list(STEPS)
     found, missing = [], []
-    for name in names:
+    for name in wanted:
+        if name not in STEPS:
+            parser.error(f"unknown step {name!r} (known: {', '.join(STEPS)})")
         module, function = STEPS[name]
         try:
             found.append(getattr(importlib.import_module(module), function))
         except (ImportError, AttributeError):
             missing.append(name)
-    return tuple(found), missing
+    if missing:
+        print(f"cleanup steps not there yet: {', '.join(missing)}; cleaning with "
+              f"{', '.join(n for n in wanted if n not in missing) or 'none'}")
+    return None if not option and not missing else tuple(found)
 
 
 @dataclasses.dataclass
@@ -346,7 +358,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help=f"the first {QUICK_S:g} s of each "
                         "motion, one seed, no Blender")
-    parser.add_argument("--steps", help=f"only these cleanup steps, in order ({','.join(STEPS)})")
+    add_steps_option(parser)
     parser.add_argument("--motions", default=",".join(MOTIONS), help="motions (default: all)")
     parser.add_argument("--profiles", default=",".join(PROFILES), help="profiles (default: all)")
     parser.add_argument("--seeds", type=int, default=1, help="seeds per motion and profile")
@@ -361,17 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in profiles:
         if name not in PROFILES:
             parser.error(f"unknown profile {name!r} (known: {', '.join(PROFILES)})")
-    wanted = args.steps.split(",") if args.steps else list(STEPS)
-    for name in wanted:
-        if name not in STEPS:
-            parser.error(f"unknown step {name!r} (known: {', '.join(STEPS)})")
-    steps, missing = load_steps(wanted)
-    if missing:
-        print(f"cleanup steps not there yet: {', '.join(missing)}; cleaning with "
-              f"{', '.join(n for n in wanted if n not in missing) or 'none'}")
-    # The default cleanup goes through the pipeline's own clean=True (only when it is whole).
-    if not args.steps and not missing:
-        steps = None
+    steps = chosen_steps(parser, args.steps)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)

@@ -49,7 +49,7 @@ from scipy.spatial.transform import Rotation, Slerp
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from benchmarks.bench_cleanup import STEPS, load_steps  # noqa: E402
+from benchmarks.bench_cleanup import add_steps_option, chosen_steps  # noqa: E402
 from convert.check import _angles_deg as angles_deg  # noqa: E402
 from convert.motion import Motion  # noqa: E402
 from convert.rotations import kabsch  # noqa: E402
@@ -226,16 +226,9 @@ def stats(e: np.ndarray) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", help=f"only these cleanup steps, in order ({','.join(STEPS)})")
+    add_steps_option(parser)
     args = parser.parse_args(argv)
-    wanted = args.steps.split(",") if args.steps else list(STEPS)
-    for name in wanted:
-        if name not in STEPS:
-            parser.error(f"unknown step {name!r} (known: {', '.join(STEPS)})")
-    steps, missing = load_steps(wanted)
-    if missing:
-        print(f"cleanup steps not there yet: {', '.join(missing)}; cleaning with "
-              f"{', '.join(n for n in wanted if n not in missing) or 'none'}")
+    steps = chosen_steps(parser, args.steps)
     start = time.perf_counter()
     evidence = quaternion_order_evidence(FOLDER / "G3-Vicon-CTK-P1T1-Unknown-C-0.txt")
     print(f"Vicon quaternion order: forearm -> hand constancy in the forearm's frame "
