@@ -526,7 +526,7 @@ class SimulatedTake:
     (N,) the grid frame record i was sampled at.  ``events`` holds per-grid-frame
     masks of what was done: ``swapped`` (T,) whole body mirrored, ``limb_swapped``
     (T, 20) joints labelled as their mirror by a single-limb swap, ``glitch``
-    (T, 20), ``occluded`` (T, 20), ``dropout`` (T,), ``lost`` (T,);
+    (T, 20) and ``occluded`` (T, 20) by true joint, ``dropout`` (T,), ``lost`` (T,);
     ``facing_deg`` (T,) the true facing, 0 = the sensor, unwrapped.
     ``floor_plane`` (4,) the true floor in camera space (unit normal up).
     """
@@ -588,7 +588,7 @@ def _events(rng, frames: int, per_min: float, max_len: int, start: int = 0) -> l
     n = rng.poisson(per_min * frames / PAIRS_PER_MINUTE)
     starts = rng.integers(start, frames, size=n) if frames > start else np.empty(0, int)
     lengths = np.floor(np.exp(rng.uniform(0.0, np.log(max_len + 1), size=n))).astype(int)
-    return [(int(s), int(min(frames, s + max(1, n_)))) for s, n_ in zip(starts, lengths)]
+    return [(int(s), int(min(frames, s + max(1, length)))) for s, length in zip(starts, lengths)]
 
 
 def _sensor_pose(rng, profile: NoiseProfile) -> tuple[np.ndarray, np.ndarray, float]:
@@ -680,6 +680,8 @@ def _mirrored_when_away(rng, facing_deg: np.ndarray, profile: NoiseProfile) -> n
     return out
 
 
+# The least time between two records' stamps (seconds).
+_MIN_STEP_S = 1e-3
 # Two limbs cross in the sensor's view when the labelled-left end is this far (metres) on the
 # sensor's left of the labelled-right one.
 _CROSSED_M = 0.03
@@ -762,7 +764,8 @@ def simulate(name: str, profile: NoiseProfile | str, seed: int = 0, *,
     if profile.time_jitter_s > 0 and len(keep) > 1:
         times_s = times_s + np.concatenate([[0.0], rng.normal(0.0, profile.time_jitter_s, len(keep) - 1)])
         # A timestamp never goes back: at least 1 ms after the one before.
-        times_s = np.maximum.accumulate(times_s + np.arange(len(keep)) * 1e-3) - np.arange(len(keep)) * 1e-3
+        step = np.arange(len(keep)) * _MIN_STEP_S
+        times_s = np.maximum.accumulate(times_s - step) + step
     positions = p[keep].astype(np.float32)
     states_out = states[keep]
     gone = dropout[keep]
