@@ -260,11 +260,14 @@ HEADER = (f"{'motion / profile':<22} off mean    p99 pos cm flips | clean mean  
 
 
 def simulated(motions, profiles, seeds, steps, folder: Path, quick: bool) -> dict[str, list]:
+    """Prints a row per motion x profile x seed, then pooled per motion, per profile and
+    over all; returns the pooled (off, clean) pairs by label."""
     print(f"Simulated streams ({', '.join(motions)} x {', '.join(profiles)}, seeds "
           f"{', '.join(map(str, seeds))}): bone direction error (deg) mean and p99, position "
           f"error after similarity alignment (cm), flips; clean/off ratios")
     print(HEADER)
     by_profile: dict[str, list] = {p: [] for p in profiles}
+    by_motion: dict[str, list] = {m: [] for m in motions}
     for profile in profiles:
         for motion in motions:
             for seed in seeds:
@@ -276,15 +279,18 @@ def simulated(motions, profiles, seeds, steps, folder: Path, quick: bool) -> dic
                 on = convert(take.motion, folder / f"{stem}-clean.bvh", clean=True, steps=steps)
                 e_off, e_on = measure(off.path, take.truth_m), measure(on.path, take.truth_m)
                 by_profile[profile].append((e_off, e_on))
+                by_motion[motion].append((e_off, e_on))
                 print(row(f"{motion} / {profile}" + (f" #{seed}" if len(seeds) > 1 else ""),
                           e_off, e_on))
                 print(f"{'':<22} cleanup {on.seconds - off.seconds:+.2f} s: {on.summary or '-'}")
-    print("Pooled per profile (every bone sample, joint sample and flip of its rows):")
+    print("Pooled (every bone sample, joint sample and flip of the rows):")
     print(HEADER)
-    for profile, pairs in by_profile.items():
-        print(row(f"all / {profile}", Errors.pooled([o for o, _ in pairs]),
-                  Errors.pooled([c for _, c in pairs])))
-    return by_profile
+    pooled = {f"{m} / all": pairs for m, pairs in by_motion.items()}
+    pooled.update({f"all / {p}": pairs for p, pairs in by_profile.items()})
+    pooled["all / all"] = [pair for pairs in by_profile.values() for pair in pairs]
+    for label, pairs in pooled.items():
+        print(row(label, Errors.pooled([o for o, _ in pairs]), Errors.pooled([c for _, c in pairs])))
+    return pooled
 
 
 def pass_through(motions, steps, folder: Path, quick: bool) -> list[Errors]:
