@@ -353,8 +353,13 @@ def blender_check(motion: str, profile: str, steps, folder: Path) -> None:
     take = simulate(motion, profile, 0)
     on = convert(take.motion, folder / f"{motion}-{profile}-blender.bvh", clean=True, steps=steps)
     dump = folder / "blender.npz"
-    seconds = run_blender([(on.path, dump, spread_frames(read_bvh(on.path).n_frames, 12))])
-    worst = compare(on.path, load_dump(dump))
+    try:
+        seconds = run_blender([(on.path, dump, spread_frames(read_bvh(on.path).n_frames, 12))])
+        # compare() insists on 1e-3 of the bone length (tests/test_blender.py's tolerance).
+        worst = compare(on.path, load_dump(dump))
+    except AssertionError as failure:
+        print(f"Blender spot check ({motion} / {profile}): MISS: {failure}")
+        return
     print(f"Blender spot check ({motion} / {profile}, cleaned, 12 frames): joints within "
           f"{worst:.1e} of their bone length of our FK ({'ok' if worst <= BLENDER_TOLERANCE else 'MISS'}"
           f" against {BLENDER_TOLERANCE:g}; Blender {seconds:.1f} s)")
