@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from convert.cleanup import track_of
+from convert.cleanup import Track, track_of
 from convert.cleanup import contact as ct
 from convert.cleanup.floor import level_floor, runs
-from convert.motion import NOT_TRACKED
-from convert.skeleton import KINECT_V1, JointSet
+from convert.motion import NOT_TRACKED, TRACKED
+from convert.skeleton import KINECT_V1, NITE2, JointSet
 from kinect.recordings import open_recording
 from tests import kinect_sim
 from tests.feet_fixtures import FPS, stance, track_of_positions, walker
@@ -81,7 +81,8 @@ def test_a_skating_foot_is_held_still_and_the_leg_follows(world):
             assert np.abs(p[inner, foot] - world[inner, foot]).max() < 2 * WANDER_M
         # The thigh and shin keep the lengths of their frame, the foot its offset to the ankle.
         np.testing.assert_allclose(lengths(p, side), lengths(skated, side), atol=1e-9)
-        np.testing.assert_allclose(p[:, foot] - p[:, ankle], skated[:, foot] - skated[:, ankle], atol=1e-12)
+        np.testing.assert_allclose(p[:, foot] - p[:, ankle], skated[:, foot] - skated[:, ankle],
+                                   atol=1e-12)
         # The hip does not move; the knee moves no more than the ankle does (bent legs).
         np.testing.assert_array_equal(p[:, hip], skated[:, hip])
         moved = np.linalg.norm(p - skated, axis=-1)
@@ -214,6 +215,28 @@ def test_an_hour_of_skating_feet_is_held_in_time(world):
     start = time.perf_counter()
     cleaned, report = ct.hold_planted_feet(track)
     elapsed_s = time.perf_counter() - start
-    print(f"\nhold_planted_feet on 1 hour (108,000 frames, 20 joints): {elapsed_s:.2f} s; {report.summary}")
+    print(f"\nhold_planted_feet on 1 hour (108,000 frames, 20 joints): {elapsed_s:.2f} s; "
+          f"{report.summary}")
     assert report.figures["contacts"] >= 7000
     assert report.figures["skate_before_cm"] > 50 * report.figures["skate_after_cm"]
+
+
+def test_nite_feet_are_its_ankles_and_are_held_too(world):
+    """NiTE's skeleton has no ankle: its foot joint is the lowest, and the leg ends there."""
+    kinect_of = {"HEAD": "Head", "NECK": "ShoulderCenter", "TORSO": "Spine",
+                 "LEFT_SHOULDER": "ShoulderLeft", "RIGHT_SHOULDER": "ShoulderRight",
+                 "LEFT_ELBOW": "ElbowLeft", "RIGHT_ELBOW": "ElbowRight", "LEFT_HAND": "HandLeft",
+                 "RIGHT_HAND": "HandRight", "LEFT_HIP": "HipLeft", "RIGHT_HIP": "HipRight",
+                 "LEFT_KNEE": "KneeLeft", "RIGHT_KNEE": "KneeRight", "LEFT_FOOT": "AnkleLeft",
+                 "RIGHT_FOOT": "AnkleRight"}
+    nite = skating(world)[:, [J(kinect_of[name]) for name in NITE2.names]]
+    track = Track(NITE2, np.arange(len(nite)) / FPS, nite, np.full(nite.shape[:2], TRACKED, np.int8))
+    cleaned, report = ct.hold_planted_feet(track)
+    assert report.figures["contacts"] == 40
+    assert report.figures["skate_before_cm"] > 50 * report.figures["skate_after_cm"]
+    for side in ("LEFT", "RIGHT"):
+        hip, knee, foot = (NITE2.index(f"{side}_{joint}") for joint in ("HIP", "KNEE", "FOOT"))
+        for a, b in ((hip, knee), (knee, foot)):
+            bone_after = cleaned.positions_m[:, b] - cleaned.positions_m[:, a]
+            np.testing.assert_allclose(np.linalg.norm(bone_after, axis=-1),
+                                       np.linalg.norm(nite[:, b] - nite[:, a], axis=-1), atol=1e-9)
