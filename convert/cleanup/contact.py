@@ -92,6 +92,8 @@ MAX_GROUND_ABOVE_FLOOR_M = 0.15
 BLEND_S = 0.2
 # The straight leg's reach, as a fraction of thigh plus shin: the knee never locks exactly.
 MAX_REACH = 0.9999
+# Frames solved at once by the IK: its temporaries stay near 4 MB.
+IK_BLOCK_FRAMES = 16_384
 
 
 def contacts(times_s: np.ndarray, heights_m: np.ndarray, speed_m_s: np.ndarray) -> np.ndarray:
@@ -211,24 +213,27 @@ def skate_cm(points: np.ndarray, spans: np.ndarray, normal: np.ndarray) -> float
 def _move_leg(positions: np.ndarray, track: Track, leg: Leg, delta: np.ndarray) -> int:
     """Moves ``leg``'s ankle (and foot) by ``delta`` (F, 3) in ``positions`` and its knee
     by IK, in the frames where the whole leg is seen; the frames whose target was out of
-    reach."""
+    reach.  In blocks of :data:`IK_BLOCK_FRAMES`, so that an hour's IK needs no more than
+    a few MB beside the output."""
     chain = np.array([leg.hip, leg.knee, leg.ankle] + ([leg.foot] if leg.foot >= 0 else []))
-    frames = np.flatnonzero(np.any(delta != 0.0, axis=1))
-    # One gather of the leg in the frames to move; of those, the ones where all of it is seen.
-    joints = track.positions_m[frames[:, None], chain]
-    seen = (np.isfinite(joints).all(axis=(1, 2))
-            & (track.states[frames[:, None], chain] != NOT_TRACKED).all(axis=1))
-    frames, joints = frames[seen], joints[seen]
-    if not len(frames):
-        return 0
-    hip, knee, ankle = joints[:, 0], joints[:, 1], joints[:, 2]
-    toes = joints[:, 3] - ankle if leg.foot >= 0 else np.zeros_like(ankle)
-    new_knee, new_ankle, reached = two_bone_ik(hip, knee, ankle, ankle + delta[frames], toes)
-    positions[frames, leg.knee] = new_knee
-    positions[frames, leg.ankle] = new_ankle
-    if leg.foot >= 0:
-        positions[frames, leg.foot] = new_ankle + toes
-    return int(np.count_nonzero(~reached))
+    unreached = 0
+    moving = np.flatnonzero(np.any(delta != 0.0, axis=1))
+    for first in range(0, len(moving), IK_BLOCK_FRAMES):
+        frames = moving[first:first + IK_BLOCK_FRAMES]
+        # One gather of the leg in these frames; of those, the ones where all of it is seen.
+        joints = track.positions_m[frames[:, None], chain]
+        seen = (np.isfinite(joints).all(axis=(1, 2))
+                & (track.states[frames[:, None], chain] != NOT_TRACKED).all(axis=1))
+        frames, joints = frames[seen], joints[seen]
+        hip, knee, ankle = joints[:, 0], joints[:, 1], joints[:, 2]
+        toes = joints[:, 3] - ankle if leg.foot >= 0 else np.zeros_like(ankle)
+        new_knee, new_ankle, reached = two_bone_ik(hip, knee, ankle, ankle + delta[frames], toes)
+        positions[frames, leg.knee] = new_knee
+        positions[frames, leg.ankle] = new_ankle
+        if leg.foot >= 0:
+            positions[frames, leg.foot] = new_ankle + toes
+        unreached += int(np.count_nonzero(~reached))
+    return unreached
 
 
 def hold_planted_feet(track: Track) -> tuple[Track, StepReport]:
