@@ -106,7 +106,8 @@ def contacts(times_s: np.ndarray, heights_m: np.ndarray, speed_m_s: np.ndarray) 
     spans = runs(hold)
     if not len(spans):
         return spans
-    # A run of 'hold' frames is a contact when an 'on' frame starts it somewhere.
+    # A run of 'hold' frames holding an 'on' frame is a contact, all of it (the foot was
+    # already settling before it came below the 'on' thresholds).
     frames, owner = span_frames(spans)
     has_on = np.bincount(owner[on[frames]], minlength=len(spans)) > 0
     long_enough = times_s[spans[:, 1] - 1] - times_s[spans[:, 0]] >= MIN_CONTACT_S - 1e-9
