@@ -136,6 +136,8 @@ def track_of(motion: Motion, body: int) -> Track:
     floor = None
     if motion.floor_planes is not None:
         planes = motion.floor_planes[np.isfinite(motion.floor_planes).all(axis=1)]
+        # An SDK writes (0, 0, 0, 0) when it has no floor: only real normals count.
+        planes = planes[np.linalg.norm(planes[:, :3], axis=1) > 0.5]
         if len(planes):
             floor = np.median(planes, axis=0).astype(np.float64)
     return Track(joint_set=motion.joint_set, times_s=np.asarray(motion.times_s, dtype=np.float64),
@@ -167,8 +169,10 @@ def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = No
     """Body slot ``body`` of ``motion`` cleaned, as a one-slot Motion on the same frames
     (frame i is the same recorded frame), and what each step did.
 
-    The frames where the slot held nobody stay empty; frame values, floor
-    planes and metadata are kept.  ``steps`` as in :func:`clean_track`.
+    The frames where the slot held nobody stay empty; frame values and
+    metadata are kept; the floor plane is the cleaned track's (after
+    levelling, y = 0); hierarchical orientations are dropped (they describe
+    the raw joints).  ``steps`` as in :func:`clean_track`.
     """
     track, report = clean_track(track_of(motion, body), steps=steps)
     seen = track.seen
@@ -178,11 +182,14 @@ def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = No
     orientations = None
     if motion.orientations_abs is not None and track.orientations_abs is not None:
         orientations = track.orientations_abs[:, None].astype(np.float32)
+    floor_planes = None
+    if track.floor_plane is not None:
+        floor_planes = np.tile(track.floor_plane, (motion.n_frames, 1)).astype(np.float32)
+    # Hierarchical orientations are relative to a parent the cleanup may have swapped,
+    # levelled or bent: they no longer describe the cleaned joints, so they go.
     cleaned = dataclasses.replace(
         motion, positions_m=positions[:, None], states=states[:, None], body_ids=body_ids[:, None],
-        orientations_abs=orientations,
-        orientations_hier=None if motion.orientations_hier is None
-        else motion.orientations_hier[:, body:body + 1])
+        orientations_abs=orientations, orientations_hier=None, floor_planes=floor_planes)
     return cleaned, report
 
 
