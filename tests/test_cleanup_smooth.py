@@ -382,7 +382,7 @@ def test_an_empty_track(pose):
     track = without(tracked(np.repeat(pose[None], 10, axis=0)), slice(None), range(20))
     cleaned, report = sm.smooth_track(track)
     assert np.isnan(cleaned.positions_m).all() and (cleaned.states == NOT_TRACKED).all()
-    assert report.figures["jitter_before_mm"] == 0.0
+    assert report.figures["jitter_before_mm"] == 0.0 and report.summary == ""
 
 
 @pytest.mark.parametrize("option, value", [("max_gap_s", -1.0), ("inferred_sd_m", -0.1),

@@ -515,7 +515,8 @@ def _report(track: Track, seen: np.ndarray, filled: np.ndarray, stretch: np.ndar
     if long_gaps:
         parts.append(f"{len(long_gaps)} long gap{'s' if len(long_gaps) != 1 else ''} left "
                      f"({long_gap_s:.1f} s)")
-    parts.append(f"jitter {before_mm:.1f} -> {after_mm:.1f} mm RMS")
+    if seen.any():
+        parts.append(f"jitter {before_mm:.1f} -> {after_mm:.1f} mm RMS")
     return StepReport(
         step="smooth", summary="; ".join(parts),
         figures={"filled_samples": float(samples), "filled_percent": percent,
