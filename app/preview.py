@@ -96,7 +96,7 @@ class PreviewPane(QtWidgets.QWidget):
         self.errors_m: np.ndarray | None = None
         self.last_error: str | None = None
         self._solvers: dict[int, LiveSolver] = {}
-        self._live_frame: Frame | None = None
+        self._live_frame: tuple[Frame, np.ndarray | None] | None = None
         self._motion: Motion | None = None
         self._recorded: dict[int, BvhReconstruction] = {}
         self._live_failed = False
@@ -218,16 +218,20 @@ class PreviewPane(QtWidgets.QWidget):
             view.clear_layer(RECONSTRUCTED)
         self.table.setRowCount(0)
 
-    def show_live(self, frame: Frame) -> None:
-        """Keep ``frame`` as the latest live frame; it is solved and drawn on the paint timer."""
+    def show_live(self, frame: Frame, smoothed_m: np.ndarray | None = None) -> None:
+        """Keep ``frame`` as the latest live frame; it is solved and drawn on the paint timer.
+
+        ``smoothed_m`` (bodies, joints, 3), the live filter's output for it, is what
+        is solved and measured against, drawn over the raw joints as the
+        ``cleaned`` layer (None: the raw frame is)."""
         if (self.joint_set is None or self._live_failed
                 or frame.positions_m.shape[1] != len(self.joint_set)):
             return
         if self._motion is not None:
             # Back from review: live frames replace the recorded take.
-            self._motion, self._recorded = None, {}
+            self._motion, self._recorded, self._cleaned = None, {}, {}
             self._names_changed()
-        self._live_frame = frame
+        self._live_frame = (frame, smoothed_m)
         if not self._live_timer.isActive():
             self._live_timer.start()
 
@@ -309,10 +313,12 @@ class PreviewPane(QtWidgets.QWidget):
     # -- drawing ------------------------------------------------------------------------------
 
     def _paint_live(self) -> None:
-        frame, self._live_frame = self._live_frame, None
-        if frame is None:
+        latest, self._live_frame = self._live_frame, None
+        if latest is None:
             self._live_timer.stop()
             return
+        frame, smoothed_m = latest
+        solved_m = frame.positions_m if smoothed_m is None else smoothed_m
         reconstructed = np.full(frame.positions_m.shape, np.nan)
         have = []
         ids = {int(frame.body_ids[b]): b for b in frame.tracked_bodies}
@@ -322,9 +328,9 @@ class PreviewPane(QtWidgets.QWidget):
             solver = self._solvers.get(body_id)
             if solver is None:
                 solver = self._solvers[body_id] = self._new_solver()
-            valid = (frame.states[body] != NOT_TRACKED) & np.isfinite(frame.positions_m[body]).all(-1)
+            valid = (frame.states[body] != NOT_TRACKED) & np.isfinite(solved_m[body]).all(-1)
             try:
-                pose = solver.update(frame.positions_m[body], valid)
+                pose = solver.update(solved_m[body], valid)
             except DancecapError as exc:
                 # No live solve for this skeleton until the next set_joint_set.
                 self._live_failed = True
@@ -336,8 +342,9 @@ class PreviewPane(QtWidgets.QWidget):
                 have.append(body)
         warming = [s for s in self._solvers.values() if not s.ready]
         self.status.setText(f"measuring bone lengths ({len(warming)} dancer(s))…" if warming
-                            else "live: each frame solved as it would be written")
-        self._draw(frame, reconstructed, have=have)
+                            else "live: each frame solved as it would be written"
+                            + (" (smoothed)" if smoothed_m is not None else ""))
+        self._draw(frame, reconstructed, have=have, cleaned_m=smoothed_m)
 
     def _new_solver(self) -> LiveSolver:
         profile = self.profile

@@ -33,6 +33,7 @@ from app.takes import TakesList
 from app.text import format_clock
 from app.viewport import ARMED, COUNTDOWN, IDLE, RECORDING, WAITING, SkeletonView
 from app.workers import WorkerBug, cleanup_worker, error_line, start_worker, wait_for_workers
+from convert.cleanup.live import LiveFilter
 from convert.errors import DancecapError
 from kinect.recordings import open_recording
 from kinect.session import AutoState
@@ -69,6 +70,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._quitting = False
         self._quit_progress: QtWidgets.QProgressDialog | None = None
         self._cleanup_worker = None
+        self._live_filter: LiveFilter | None = None
         self.setWindowTitle("dancecap")
         self.setMinimumSize(*MIN_WINDOW_SIZE)
         self.resize(1280, 800)
@@ -263,6 +265,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _source_changed(self, source) -> None:
         self._last_serial = -1
+        self._live_filter = None  # a new source starts the filter over
         self._fill_source_box()
         if not self._reviewing:
             self.preview.set_joint_set(source.joint_set)
@@ -282,9 +285,17 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self._last_serial = serial
         joint_set = self.controller.source.joint_set
-        self.live_view.set_layer("raw", joint_set.parents, frame.positions_m, frame.states,
+        smoothed = None
+        if self.settings.live_filter:
+            if self._live_filter is None or self._live_filter.joint_set is not joint_set:
+                self._live_filter = LiveFilter(joint_set)
+            # Display only: the recorder takes the raw frames from the source itself.
+            smoothed = self._live_filter.update(frame.time_s, frame.positions_m, frame.states,
+                                                frame.body_ids)
+        shown = frame.positions_m if smoothed is None else smoothed
+        self.live_view.set_layer("raw", joint_set.parents, shown, frame.states,
                                  joint_names=joint_set.names)
-        self.preview.show_live(frame)
+        self.preview.show_live(frame, smoothed)
 
     def _follow_toggled(self, on: bool) -> None:
         self.settings.follow_dancers = on

@@ -518,3 +518,36 @@ def test_review_with_cleanup_shows_the_cleaned_layer_and_marks_the_repairs(qtbot
     assert "cleaned" in window.preview.raw_view.layer_names()
     window.back_to_live()
     assert "cleaned" not in window.preview.raw_view.layer_names()
+
+
+def test_the_live_view_is_smoothed_for_display_only(qtbot, window, settings):
+    drawn = []
+    original = window.live_view.set_layer
+
+    def spy(name, parents, positions_m, *args, **kwargs):
+        drawn.append(np.array(positions_m, dtype=np.float64))
+        return original(name, parents, positions_m, *args, **kwargs)
+
+    window.live_view.set_layer = spy
+    settings.live_filter = True
+    record(qtbot, window, frames=20)
+    qtbot.waitUntil(lambda: len(drawn) >= 20, timeout=5000)
+    raw_frame = window.controller.latest()[0]
+    # The filter lags a moving dancer a little: what is drawn is not the raw frame.
+    window._last_serial = -1
+    window._paint_latest()
+    assert not np.allclose(drawn[-1], raw_frame.positions_m, equal_nan=True)
+    assert "cleaned" in window.preview.raw_view.layer_names()
+    take = window.controller.take_path
+    window.controller.stop_recording()
+    with open_take(take) as t:  # the take keeps the raw frames
+        recorded = t.motion
+    from resources import DEMO_TAKE
+    demo = open_take(DEMO_TAKE).motion
+    # Each recorded frame is exactly one of the demo's, not a smoothed one.
+    for recorded_frame in recorded.positions_m[:5]:
+        assert any(np.array_equal(recorded_frame, frame, equal_nan=True) for frame in demo.positions_m)
+    settings.live_filter = False
+    window._last_serial = -1
+    window._paint_latest()
+    np.testing.assert_array_equal(drawn[-1], window.controller.latest()[0].positions_m)
