@@ -41,7 +41,7 @@ from convert.profiles import PROFILES, build_rig
 from convert.rig import UNITS_PER_M, Rig, camera_to_bvh, check_units
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.solve import solve_exact
-from convert.timing import FillReport, dancers, resample_body
+from convert.timing import MAX_GAP_S, FillReport, dancers, resample_body
 
 # The choices of a conversion, for the CLI and the app to offer.
 METHODS = ("exact", "paper")
@@ -100,7 +100,7 @@ def check_options(*, method: str, profile: str, units: str, fps: float, rotation
 
 def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: str = "motionbuilder",
                  units: str = "cm", fps: float = 30.0, rotation_order: str = "ZXY",
-                 max_gap_s: float = 0.5, clean: bool = CLEAN_DEFAULT,
+                 max_gap_s: float = MAX_GAP_S, clean: bool = CLEAN_DEFAULT,
                  timings: dict[str, float] | None = None) -> Converted:
     """Solve one dancer (body slot ``body``) of ``motion``; nothing is written.
 
@@ -117,7 +117,7 @@ def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: s
     cleanup = None
     source, slot = motion, body
     if clean:
-        source, cleanup = clean_body(motion, body)
+        source, cleanup = clean_body(motion, body, max_gap_s=max_gap_s)
         slot = 0
     clock.lap("cleanup")
     sampled = resample_body(source, slot, fps=fps, max_gap_s=max_gap_s)
@@ -177,7 +177,7 @@ def output_paths(out: str | os.PathLike, name: str, n_dancers: int) -> list[Path
 
 def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                   method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
-                  fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
+                  fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = MAX_GAP_S,
                   clean: bool = CLEAN_DEFAULT, overwrite: bool = False
                   ) -> Generator[tuple[float, str], None, list[Converted]]:
     """Convert every dancer of ``motion`` to a BVH file, one step at a time.
@@ -225,7 +225,7 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
 
 def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                          method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
-                         fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = 0.5,
+                         fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = MAX_GAP_S,
                          clean: bool = CLEAN_DEFAULT, overwrite: bool = False,
                          progress: Progress | None = None,
                          cancel: threading.Event | None = None) -> list[Converted]:

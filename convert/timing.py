@@ -65,6 +65,10 @@ _DROPPED_FRAME_FACTOR = 1.5
 
 _OBSERVED, _INTERPOLATED, _HELD = 0, 1, 2
 
+MAX_GAP_S = 0.5
+"""The longest gap (seconds) filled by interpolation; longer ones are held and reported.
+Cleanup's gap filling (:mod:`convert.cleanup.smooth`) uses the same limit."""
+
 
 @dataclass(frozen=True, eq=False)
 class FillReport:
@@ -180,7 +184,7 @@ def dancers(motion: Motion) -> list[int]:
 
 
 def resample_body(motion: Motion, body: int, *, fps: float = 30.0,
-                  max_gap_s: float = 0.5) -> Resampled:
+                  max_gap_s: float = MAX_GAP_S) -> Resampled:
     """Body slot ``body`` of ``motion`` on a uniform ``fps`` grid, gaps filled (module docstring).
 
     Raises :class:`ConvertError` if the slot has no usable skeleton.

@@ -506,7 +506,7 @@ def test_review_with_cleanup_shows_the_cleaned_layer_and_marks_the_repairs(qtbot
         return track.replace(positions_m=moved), StepReport("nudge", "1 glitch replaced",
                                                             marks=((30, "glitch"),))
 
-    monkeypatch.setattr(cleanup, "default_steps", lambda: (nudge,))
+    monkeypatch.setattr(cleanup, "default_steps", lambda **_: (nudge,))
     window.settings.clean = True
     take = tmp_path / "duet.ktake"
     write_take(take, open_take(DEMO_TAKE).motion)

@@ -75,7 +75,7 @@ def test_convert_body_cleans_when_asked_and_not_otherwise(demo, monkeypatch):
     from convert import cleanup
     from convert.pipeline import convert_body
 
-    monkeypatch.setattr(cleanup, "default_steps", lambda: (lift(0.3),))
+    monkeypatch.setattr(cleanup, "default_steps", lambda **_: (lift(0.3),))
     raw = convert_body(demo, 0, clean=False)
     lifted = convert_body(demo, 0, clean=True)
     assert raw.cleanup is None and lifted.cleanup.summary() == "lifted 30 cm"

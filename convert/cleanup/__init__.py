@@ -30,6 +30,7 @@ Shapes, with a concrete example (MSRC-12 ``P1_1_1_p06.csv``, one dancer)::
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -145,12 +146,15 @@ def track_of(motion: Motion, body: int) -> Track:
                  floor_plane=floor)
 
 
-def default_steps() -> tuple[Step, ...]:
+def default_steps(*, max_gap_s: float | None = None) -> tuple[Step, ...]:
     """The steps :func:`clean_track` runs, in order (imported here so that each module
-    stays importable on its own)."""
+    stays importable on its own); ``max_gap_s``, the longest gap filled, goes to the
+    smoothing step (default: its own, the resampler's limit)."""
     from convert.cleanup import contact, floor, glitches, smooth, swaps
 
-    return (swaps.undo_swaps, glitches.remove_glitches, smooth.smooth_track,
+    smoothing = (smooth.smooth_track if max_gap_s is None
+                 else functools.partial(smooth.smooth_track, max_gap_s=max_gap_s))
+    return (swaps.undo_swaps, glitches.remove_glitches, smoothing,
             floor.level_floor, contact.hold_planted_feet)
 
 
@@ -164,16 +168,19 @@ def clean_track(track: Track, *, steps: tuple[Step, ...] | None = None) -> tuple
     return track, CleanupReport(tuple(reports))
 
 
-def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = None
-               ) -> tuple[Motion, CleanupReport]:
+def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = None,
+               max_gap_s: float | None = None) -> tuple[Motion, CleanupReport]:
     """Body slot ``body`` of ``motion`` cleaned, as a one-slot Motion on the same frames
     (frame i is the same recorded frame), and what each step did.
 
     The frames where the slot held nobody stay empty; frame values and
     metadata are kept; the floor plane is the cleaned track's (after
     levelling, y = 0); hierarchical orientations are dropped (they describe
-    the raw joints).  ``steps`` as in :func:`clean_track`.
+    the raw joints).  ``steps`` as in :func:`clean_track`; ``max_gap_s`` for
+    the default steps (:func:`default_steps`).
     """
+    if steps is None and max_gap_s is not None:
+        steps = default_steps(max_gap_s=max_gap_s)
     track, report = clean_track(track_of(motion, body), steps=steps)
     seen = track.seen
     positions = np.where(seen[..., None], track.positions_m, np.nan).astype(np.float32)

@@ -108,10 +108,11 @@ from scipy.linalg.lapack import dpbtrf, dpbtrs
 from convert.cleanup import StepReport, Track
 from convert.errors import ConvertError
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED
+from convert.timing import MAX_GAP_S
 
 # Longest gap (seconds between a joint's samples either side) filled: the
-# resampler's default max_gap_s, beyond which it holds the last value and reports it.
-MAX_FILL_GAP_S = 0.5
+# resampler's limit, beyond which it holds the last value and reports it.
+MAX_FILL_GAP_S = MAX_GAP_S
 # How far an INFERRED sample is taken to be off (metres, SD), on top of the joint's
 # noise: the sensor's guess, often pulled toward the torso by centimetres whatever the
 # noise of its tracked samples.  Its weight against a tracked sample is
