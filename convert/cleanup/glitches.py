@@ -1,0 +1,277 @@
+"""Glitches removed: joints that jump away for a few frames and come back.
+
+A Kinect loses a hand or a foot for 1-5 frames and reports it somewhere else,
+often still marked TRACKED.  Those samples are set missing (NaN, state 0), so
+that :mod:`convert.cleanup.smooth` fills them from the good frames around, as
+it fills any short gap; this step fills nothing itself.
+
+Method, per joint, parents before children.  A *run* of 1 to
+``MAX_GLITCH_FRAMES`` samples between two seen *anchors* (the samples just
+before and after) is a glitch when
+
+1. every sample of the run lies further than the joint's threshold from the
+   straight path between the anchors (its chord, in time): the joint left its
+   path and came back.  The threshold is ``MIN_JUMP_M``, or more for a noisy
+   joint (``NOISE_FACTOR`` times its median distance from its neighbours'
+   chord over the take); and
+2. that excursion is not the dancer's:
+
+   - it needs more acceleration than a body gives (``MAX_ACCELERATION_M_S2``:
+     a path whose acceleration stays below ``a`` keeps within ``a T^2 / 8`` of
+     its chord over ``T`` seconds), or
+   - the bone to the joint's parent breaks: its length off the anchors' by
+     more than ``BONE_TOLERANCE`` (or several times the bone's own length noise),
+     or its direction off the anchors' by more than a body's angular acceleration
+     allows (``MAX_ANGULAR_ACCELERATION_RAD_S2``, at most ``MAX_TURN_DEG``), in
+     every sample of the run; or all the joint's bones to its children break
+     so (the joint left them behind); or
+   - its parent is a glitch over the whole run and the joint went with it (a
+     wrist's hand, an ankle's foot).
+
+Fast dance passes: a kick or a head flick is fast but keeps its bones and
+stays within a body's acceleration.  Only candidates whose first sample is off
+its neighbours' chord (or jumped from the sample before) by half the threshold
+are examined, so the work is vectorised over a few per cent of the samples.
+
+Measured.  The clean CMU truth of ``tests/kinect_sim.py`` (a walk with hops
+and added pirouettes, salsa lead and follow with spins) needs at most 141 m/s^2
+and 558 rad/s^2 over a frame's chord (its kicks and hops), under the limits of
+200 and 800 used here; no sample of it, nor of the bundled demo take, is
+removed.  On the real recordings of ``../shared/data`` and the simulator's
+streams: see ``tests/test_cleanup_glitches.py`` and the figures in the report.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from convert.cleanup import StepReport, Track
+from convert.motion import NOT_TRACKED
+
+STEP = "glitches"
+
+# The longest glitch: a Kinect's lost joint comes back within 1-5 frames (the issue).
+MAX_GLITCH_FRAMES = 5
+# A smaller excursion is jitter, the smoothing's job (metres): the issue's glitches throw a joint
+# 10 cm or more; at 6 cm MSRC-12's flickering bone lengths (a forearm of 21 or 28 cm from one
+# frame to the next) counted 52 a minute.
+MIN_JUMP_M = 0.08
+# A joint's threshold is at least this many times its median distance from its neighbours'
+# chord (Gaussian jitter stays within 3 times it; the bone and body tests below then decide).
+NOISE_FACTOR = 5.0
+# A human joint's acceleration (m/s^2): over a one-frame chord the clean CMU truth needs at
+# most 141 (a hop's landing in 131_01); 40 % above.
+MAX_ACCELERATION_M_S2 = 200.0
+# A bone breaks when its length is off its anchors' by this fraction (the truth's bones keep
+# theirs; the simulator's breathe by 3-12 % over seconds, which the anchors follow), or this
+# many times the bone's median change of length between frames, whichever is more...
+BONE_TOLERANCE = 0.2
+BONE_NOISE_FACTOR = 4.0
+# ...or its direction is off the anchors' by more than a body's angular acceleration allows
+# (``alpha s (T - s) / 2`` at ``s`` into a chord of ``T``, as for positions) and at most
+# MAX_TURN_DEG, and more than this many times its median turn between frames, in every sample
+# of the run.  In the clean CMU truth no bone's run stays further off than 12 degrees over 1
+# frame, 22 over 2 (18 and 29 for a foot, its landings) and 41 over 1-5 (a foot; other bones
+# 28): 600 rad/s^2 and 45 degrees bound them all.
+MAX_ANGULAR_ACCELERATION_RAD_S2 = 600.0
+MAX_TURN_DEG = 45.0
+TURN_NOISE_FACTOR = 6.0
+# A candidate's first sample is off its neighbours' chord by this fraction of the threshold
+# (a glitch's first sample is off by half its jump at least, as the next may be one too).
+SCREEN_FRACTION = 0.5
+# Frames enough for a take's noise scales; frames processed at once.
+NOISE_SAMPLE_FRAMES = 20000
+CHUNK_FRAMES = 16384
+
+
+def remove_glitches(track: Track, *, max_frames: int = MAX_GLITCH_FRAMES) -> tuple[Track, StepReport]:
+    """``track`` with its glitches set missing (module docstring).
+
+    ``max_frames`` is the longest run taken for a glitch.  The report counts the
+    joint-samples removed (``samples``) and the glitch episodes (``glitches``:
+    runs of frames with any joint removed), marking each episode's first frame
+    with ``"glitch"``.
+    """
+    flags = np.zeros((track.n_frames, len(track.joint_set)), dtype=bool)
+    if track.n_frames > 2:
+        take = _Take(track)
+        for j in track.joint_set.topological_order():
+            _flag_joint(take, flags, int(j), max_frames)
+    return _removed(track, flags), _report(flags)
+
+
+class _Take:
+    """What every joint's scan reads: positions, times, what is seen, and the offsets."""
+
+    def __init__(self, track: Track):
+        self.track = track
+        self.p, self.t = track.positions_m, track.times_s
+        self.seen = track.seen
+        # (F + 1, J) seen samples before each frame: a run's samples are all seen in O(1).
+        self.counts = np.concatenate([np.zeros((1, self.seen.shape[1]), dtype=np.int32),
+                                      np.cumsum(self.seen, axis=0, dtype=np.int32)])
+        self.offsets = _chord_offsets(self.p, self.t, self.seen)
+        # Every frame of a short take, evenly spread frames of a long one, for noise scales.
+        self.sample = slice(None, None, max(1, track.n_frames // NOISE_SAMPLE_FRAMES))
+        self._bone_noise: dict[tuple[int, int], tuple[float, float]] = {}
+
+    def all_seen(self, j: int, first: np.ndarray, last: np.ndarray) -> np.ndarray:
+        """(n,) bool: joint j seen in every frame from ``first`` to ``last`` (inclusive)."""
+        return self.counts[last + 1, j] - self.counts[first, j] == last - first + 1
+
+    def bone_noise(self, parent: int, child: int) -> tuple[float, float]:
+        """A bone's median change of length (metres) and of direction (radians) between
+        consecutive frames where it is seen."""
+        key = (parent, child)
+        if key not in self._bone_noise:
+            frames = np.arange(self.track.n_frames - 1)[self.sample]
+            both = self.seen[:, parent] & self.seen[:, child]
+            frames = frames[both[frames] & both[frames + 1]]
+            if not len(frames):
+                self._bone_noise[key] = (0.0, 0.0)
+            else:
+                b0 = self.p[frames, child] - self.p[frames, parent]
+                b1 = self.p[frames + 1, child] - self.p[frames + 1, parent]
+                l0, l1 = np.linalg.norm(b0, axis=1), np.linalg.norm(b1, axis=1)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    cos = np.einsum("ij,ij->i", b0, b1) / (l0 * l1)
+                turn = np.arccos(np.clip(np.nan_to_num(cos, nan=1.0), -1.0, 1.0))
+                self._bone_noise[key] = (float(np.median(np.abs(l1 - l0))), float(np.median(turn)))
+        return self._bone_noise[key]
+
+
+def _flag_joint(take: _Take, flags: np.ndarray, j: int, max_frames: int) -> None:
+    """Set ``flags[:, j]`` on the runs of joint ``j`` that are glitches."""
+    offsets = take.offsets[:, j]
+    typical = offsets[take.sample][offsets[take.sample] > 0]
+    threshold = max(MIN_JUMP_M, NOISE_FACTOR * float(np.median(typical)) if len(typical) else 0.0)
+    starts = np.flatnonzero(offsets > SCREEN_FRACTION * threshold)
+    if not len(starts):
+        return
+    js = take.track.joint_set
+    parent = int(js.parents[j])
+    children = js.children(j)
+    n_frames = take.track.n_frames
+    found = []                                                     # (start, length, score)
+    for length in range(1, max_frames + 1):
+        a = starts[(starts >= 1) & (starts + length < n_frames)]
+        a = a[take.all_seen(j, a - 1, a + length)]
+        if not len(a):
+            continue
+        near, impossible = _off_chord(take.p[:, j], take.t, a, length)
+        ok = near > threshold
+        if not ok.any():
+            continue
+        a, near, glitch = a[ok], near[ok], impossible[ok]
+        if parent >= 0:
+            glitch |= _bone_breaks(take, parent, j, a, length)
+            glitch |= flags[a[:, None] + np.arange(length), parent].all(axis=1)
+        if len(children):
+            broken = np.ones(len(a), dtype=bool)
+            for c in children:
+                broken &= _bone_breaks(take, j, int(c), a, length)
+            glitch |= broken
+        found += zip(a[glitch].tolist(), [length] * int(glitch.sum()), near[glitch].tolist())
+    # A glitch's neighbour seems off the chord through the glitch by half its jump: the run
+    # furthest off its chord goes first, and a run anchored on a glitch already found is not one.
+    mine = flags[:, j]
+    for start, length, _ in sorted(found, key=lambda run: -run[2]):
+        if not (mine[start - 1] or mine[start + length]):
+            mine[start:start + length] = True
+
+
+def _chord_offsets(p: np.ndarray, t: np.ndarray, seen: np.ndarray) -> np.ndarray:
+    """(F, J) float32 distance of each sample of ``p`` (F, J, 3) from the chord of its two
+    neighbours in time, 0 where it or a neighbour is unseen (and at both ends)."""
+    n = len(t)
+    out = np.zeros(seen.shape, dtype=np.float32)
+    for lo in range(1, n - 1, CHUNK_FRAMES):
+        hi = min(n - 1, lo + CHUNK_FRAMES)
+        span = t[lo + 1:hi + 1] - t[lo - 1:hi - 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(span > 0, (t[lo:hi] - t[lo - 1:hi - 1]) / span, 0.5)[:, None, None]
+            d = p[lo:hi] - p[lo - 1:hi - 1] - f * (p[lo + 1:hi + 1] - p[lo - 1:hi - 1])
+            dist = np.sqrt(np.einsum("ijk,ijk->ij", d, d))
+        ok = seen[lo:hi] & seen[lo - 1:hi - 1] & seen[lo + 1:hi + 1]
+        out[lo:hi] = np.where(ok, dist, 0.0)
+    return out
+
+
+def _off_chord(v: np.ndarray, t: np.ndarray, a: np.ndarray, length: int):
+    """For runs of ``length`` samples starting at frames ``a`` of ``v`` (F, 3) between the
+    anchors ``a - 1`` and ``a + length``: (n,) the smallest distance of a run sample from
+    the anchors' chord, and (n,) bool whether every run sample is further from it than
+    a body can be.
+
+    A path whose acceleration stays below ``A`` keeps within ``A s (T - s) / 2`` of
+    its chord at ``s`` seconds into the chord's ``T``.
+    """
+    t0, t1 = t[a - 1], t[a + length]
+    span = t1 - t0
+    v0, v1 = v[a - 1], v[a + length]
+    near = np.full(len(a), np.inf)
+    impossible = np.ones(len(a), dtype=bool)
+    for i in range(length):
+        s = t[a + i] - t0
+        f = (s / np.where(span > 0, span, 1.0))[:, None]
+        d = v[a + i] - (v0 + f * (v1 - v0))
+        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+        near = np.minimum(near, dist)
+        impossible &= dist > MAX_ACCELERATION_M_S2 * s * (span - s) / 2.0
+    return near, impossible
+
+
+def _bone_breaks(take: _Take, parent: int, child: int, a: np.ndarray, length: int) -> np.ndarray:
+    """(n,) bool: the bone parent -> child breaks in every sample of the runs of ``length``
+    starting at frames ``a`` (False where the parent is not seen over run and anchors)."""
+    p, t = take.p, take.t
+    out = np.zeros(len(a), dtype=bool)
+    whole = take.all_seen(parent, a - 1, a + length) & take.all_seen(child, a - 1, a + length)
+    if not whole.any():
+        return out
+    a = a[whole]
+    noise_len, noise_turn = take.bone_noise(parent, child)
+    b0 = p[a - 1, child] - p[a - 1, parent]
+    b1 = p[a + length, child] - p[a + length, parent]
+    l0, l1 = np.linalg.norm(b0, axis=1), np.linalg.norm(b1, axis=1)
+    span = t[a + length] - t[a - 1]
+    breaks = np.ones(len(a), dtype=bool)
+    for i in range(length):
+        s = t[a + i] - t[a - 1]
+        f = s / np.where(span > 0, span, 1.0)
+        allowed = np.maximum(np.minimum(MAX_ANGULAR_ACCELERATION_RAD_S2 * s * (span - s) / 2.0,
+                                        np.radians(MAX_TURN_DEG)), TURN_NOISE_FACTOR * noise_turn)
+        b = p[a + i, child] - p[a + i, parent]
+        lb = np.linalg.norm(b, axis=1)
+        expected = l0 + f * (l1 - l0)
+        long_off = np.abs(lb - expected) > np.maximum(BONE_TOLERANCE * expected,
+                                                      BONE_NOISE_FACTOR * noise_len)
+        direction = b0 + f[:, None] * (b1 - b0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.einsum("ij,ij->i", b, direction) / (lb * np.linalg.norm(direction, axis=1))
+        turned = np.arccos(np.clip(np.nan_to_num(cos, nan=1.0), -1.0, 1.0)) > allowed
+        breaks &= long_off | turned
+    out[whole] = breaks
+    return out
+
+
+def _removed(track: Track, flags: np.ndarray) -> Track:
+    """``track`` with the flagged samples missing (the input is not changed)."""
+    if not flags.any():
+        return track
+    positions = track.positions_m.copy()
+    positions[flags] = np.nan
+    states = track.states.copy()
+    states[flags] = NOT_TRACKED
+    return track.replace(positions_m=positions, states=states)
+
+
+def _report(flags: np.ndarray) -> StepReport:
+    frames = flags.any(axis=1)
+    first = np.flatnonzero(frames & ~np.concatenate([[False], frames[:-1]]))
+    samples = int(np.count_nonzero(flags))
+    glitches = len(first)
+    summary = (f"{glitches} glitch{'es' if glitches != 1 else ''} removed"
+               + (f" ({samples} joint-samples)" if samples else ""))
+    return StepReport(STEP, summary, {"glitches": float(glitches), "samples": float(samples)},
+                      tuple((int(f), "glitch") for f in first))
