@@ -73,25 +73,32 @@ TURN_RATE_DEG_S = 1080.0
 # the sensor in every real recording here).
 AWAY_LIMIT_DEG = 110.0
 # Costs of mirroring one frame, in the units of the Cauchy terms (one term ~ 2-4 at a swap's
-# edge): small, so that one clear edge (~ 20-60) outweighs minutes of them.
+# edge): small, so that one clear edge (~ 10-60) outweighs minutes of them.  Mirrored is the
+# sensor's labels doubted (SWAP_PRIOR), a torso whose recorded labels face away believed
+# (AWAY_COST), feet believed, per unit of their mean cosine with the recorded facing
+# (FOOT_WEIGHT: in the real recordings they point along it in 84-100 % of the frames).
 SWAP_PRIOR = 0.001
-# The cost of a change of labels while the sensor tracks the body (they are rare: about 1 in
-# 1,800 frames would be ~7; 1 keeps the simulator's swaps, see the module docstring), and the
-# gap (in the take's median frame intervals) after which the sensor relabels from scratch,
-# where a change costs nothing.
-SWITCH_PRIOR = 1.0
-GAP_FRAMES = 2.5
 AWAY_COST = 0.1
 FOOT_WEIGHT = 0.02
 # A foot shorter than this on the floor plane (metres) points nowhere.
 FOOT_MIN_M = 0.02
-# A limb's attaching bone: its length noise (metres; at least the take's own spread) and its
-# weight per frame against continuity.  Bone lengths breathe for seconds (13 % in UTKinect),
-# so a frame's evidence is not independent of the next: weighed low, the length only places a
-# stretch that continuity cannot (0.5 found 7-10 false leg swaps in each UTKinect file).
+# The cost of a change of labels while the sensor tracks the body, and the gap (in the take's
+# median frame intervals) after which the sensor relabels from scratch, so that a change
+# there costs nothing.  Without it the real recordings show 4 limb swaps, all false (weak
+# edges in UTKinect's 7 frames a second); at 1-2 none, and every simulated stream keeps all
+# its frames right; at 4 the simulator's weakest limb swaps are missed (0.15 % of frames).
+SWITCH_PRIOR = 2.0
+GAP_FRAMES = 2.5
+# A limb's attaching bone: its length noise (metres; at least the take's own spread), its
+# weight per frame against continuity, and the window (seconds) whose median is its length.
+# Bone lengths breathe (13 % in UTKinect, over a second or two in the simulator), so a frame's
+# evidence is not independent of the next: weighed low, the length places a stretch that
+# continuity cannot (after a gap).  Against the median of the whole take it found 7-10 false
+# leg swaps in each UTKinect file; over 4 s it put 0.25 % of the simulator's frames wrong
+# (legs after a drop-out, while the bones breathed); over 1 s none.
 LENGTH_NOISE_M = 0.03
 LENGTH_WEIGHT = 0.05
-LENGTH_WINDOW_S = 4.0
+LENGTH_WINDOW_S = 1.0
 # Frames enough to find the body's up axis and which limbs are arms.
 SAMPLE_FRAMES = 10000
 # Frames processed at once (memory: about 1 MB per 1,000 frames and 16 joints).
