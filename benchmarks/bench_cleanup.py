@@ -58,7 +58,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from convert.bvh import Bvh, forward_kinematics, joint_rotations, read_bvh  # noqa: E402
-from convert.check import _angles_deg as angles_deg, flips_at_joint, source_points  # noqa: E402
+from convert.check import angles_deg, flips_at_joint, source_points  # noqa: E402
 from convert.errors import ConvertError  # noqa: E402
 from convert.motion import Motion  # noqa: E402
 from convert.profiles import source_mapping  # noqa: E402

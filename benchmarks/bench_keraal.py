@@ -50,7 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from benchmarks.bench_cleanup import add_steps_option, chosen_steps  # noqa: E402
-from convert.check import _angles_deg as angles_deg  # noqa: E402
+from convert.check import angles_deg  # noqa: E402
 from convert.motion import Motion  # noqa: E402
 from convert.rotations import kabsch  # noqa: E402
 from convert.skeleton import KINECT_V2  # noqa: E402

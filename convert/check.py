@@ -178,7 +178,7 @@ def _check_body(bvh: Bvh, motion: Motion, body: int, fps: float, points_bvh: np.
 
     bone_stats, pooled = {}, []
     for parent, child in bones[in_bvh]:
-        angle = _angles_deg(p_bvh[:, child] - p_bvh[:, parent], p_in[:, child] - p_in[:, parent])
+        angle = angles_deg(p_bvh[:, child] - p_bvh[:, parent], p_in[:, child] - p_in[:, parent])
         angle = angle[valid[:, child] & valid[:, parent] & np.isfinite(angle)]
         bone_stats[f"{js.names[parent]}->{js.names[child]}"] = _stats(angle)
         pooled.append(angle)
@@ -265,7 +265,7 @@ def scale_ratio(points_bvh: np.ndarray, p_in: np.ndarray, valid: np.ndarray,
     return float(np.median(ratios))
 
 
-def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(...,) angle between vectors (..., 3) in degrees; NaN where either is too short."""
     angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1)))
     short = (np.linalg.norm(a, axis=-1) < _MIN_BONE_M) | (np.linalg.norm(b, axis=-1) < _MIN_BONE_M)
@@ -314,7 +314,7 @@ def flips_at_joint(Q_local: np.ndarray, s: int, p_in: np.ndarray, valid: np.ndar
         observed = valid[:, involved].all(axis=1)
         candidate &= observed[:-1] & observed[1:]
         if bones:
-            turns = np.sort([_angles_deg(b[:-1], b[1:]) for b in bones], axis=0)
+            turns = np.sort([angles_deg(b[:-1], b[1:]) for b in bones], axis=0)
             candidate &= ~(turns[-2:].sum(axis=0) > FLIP_DEG)
     return int(np.count_nonzero(candidate))
 

@@ -72,7 +72,7 @@ from scipy.signal import lfilter
 
 from convert.bvh import BVH_UNITS, read_bvh
 # The angle between vectors, NaN where either has no direction: the one check measures with.
-from convert.check import _angles_deg as angle_deg
+from convert.check import angles_deg as angle_deg
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from convert.skeleton import KINECT_V1, KINECT_V2, JointSet
 from tools import make_demo

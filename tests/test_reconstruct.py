@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from convert.check import angles_deg
 from convert.bvh import format_bvh, parse_bvh, read_bvh
 from convert.errors import ConvertError
 from convert.motion import NOT_TRACKED
@@ -27,11 +28,6 @@ RECORDING = "msrc-12/P1_1_1_p06.csv"
 @pytest.fixture(scope="module")
 def motion(data_dir):
     return read_dataset(data_dir / RECORDING)
-
-
-def _angles_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    cos = np.sum(a * b, axis=-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1))
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
 @pytest.mark.parametrize("profile, units", [("motionbuilder", "cm"), ("kinect", "m")])
@@ -52,7 +48,7 @@ def test_reconstruction_matches_the_raw_joints(motion, tmp_path, profile, units)
 
     bones = motion.joint_set.bones
     seen = valid[:, bones[:, 0]] & valid[:, bones[:, 1]]
-    angle = _angles_deg(rec.positions_m[:, bones[:, 1]] - rec.positions_m[:, bones[:, 0]],
+    angle = angles_deg(rec.positions_m[:, bones[:, 1]] - rec.positions_m[:, bones[:, 0]],
                         grid.positions_m[:, bones[:, 1]] - grid.positions_m[:, bones[:, 0]])
     assert np.max(angle[seen]) < 0.01, "bone directions are exact"
 
