@@ -277,7 +277,8 @@ def test_simulated_kinect_streams_get_their_torso_labels_back(data_dir):
             expected = t.positions_m[:, torso].copy()
             expected[swapped] = t.positions_m[swapped][:, MIRROR[torso]]
             seen = t.seen[:, torso].all(axis=1)
-            right += np.count_nonzero(np.all(out.positions_m[seen][:, torso] == expected[seen], axis=(1, 2)))
+            got = out.positions_m[seen][:, torso]
+            right += np.count_nonzero(np.all(got == expected[seen], axis=(1, 2)))
             total += np.count_nonzero(seen)
     assert right / total > 0.99
 

@@ -10,35 +10,43 @@ Method, per joint, parents before children.  A *run* of 1 to
 before and after) is a glitch when
 
 1. every sample of the run lies further than the joint's threshold from the
-   straight path between the anchors (its chord, in time): the joint left its
-   path and came back.  The threshold is ``MIN_JUMP_M``, or more for a noisy
-   joint (``NOISE_FACTOR`` times its median distance from its neighbours'
-   chord over the take); and
+   straight path between the anchors (their chord, in time): the joint left
+   its path and came back.  The threshold is ``MIN_JUMP_M``, or more for a
+   noisy joint (``NOISE_FACTOR`` times its median distance from its
+   neighbours' chord over the take).  Each anchor must lie on the path beyond
+   it (the chord from the other anchor to the sample past it), or the anchor
+   is the glitch and the run its neighbour; and
 2. that excursion is not the dancer's:
 
    - it needs more acceleration than a body gives (``MAX_ACCELERATION_M_S2``:
-     a path whose acceleration stays below ``a`` keeps within ``a T^2 / 8`` of
-     its chord over ``T`` seconds), or
-   - the bone to the joint's parent breaks: its length off the anchors' by
-     more than ``BONE_TOLERANCE`` (or several times the bone's own length noise),
-     or its direction off the anchors' by more than a body's angular acceleration
-     allows (``MAX_ANGULAR_ACCELERATION_RAD_S2``, at most ``MAX_TURN_DEG``), in
-     every sample of the run; or all the joint's bones to its children break
-     so (the joint left them behind); or
+     a path whose acceleration stays below ``A`` keeps within ``A s (T - s) / 2``
+     of its chord, ``s`` seconds into a chord of ``T``), or
+   - the bone to the joint's parent breaks in every sample of the run: its
+     length off the anchors' by more than ``BONE_TOLERANCE`` (or several times
+     the bone's own change between frames), or its direction off the anchors'
+     by more than a body's angular acceleration allows
+     (``MAX_ANGULAR_ACCELERATION_RAD_S2``, at most ``MAX_TURN_DEG``); or all
+     the joint's bones to its children break so (it left them behind); or
    - its parent is a glitch over the whole run and the joint went with it (a
      wrist's hand, an ankle's foot).
 
-Fast dance passes: a kick or a head flick is fast but keeps its bones and
-stays within a body's acceleration.  Only candidates whose first sample is off
-its neighbours' chord (or jumped from the sample before) by half the threshold
-are examined, so the work is vectorised over a few per cent of the samples.
+Runs furthest off their chord are taken first, and a run anchored on a glitch
+already taken is not one.  Fast dance passes: a kick or a head flick is fast
+but keeps its bones and stays within a body's acceleration.  Only runs whose
+first sample is off its neighbours' chord by half the threshold are examined,
+so the work is vectorised over a few per cent of the samples.
 
-Measured.  The clean CMU truth of ``tests/kinect_sim.py`` (a walk with hops
-and added pirouettes, salsa lead and follow with spins) needs at most 141 m/s^2
-and 558 rad/s^2 over a frame's chord (its kicks and hops), under the limits of
-200 and 800 used here; no sample of it, nor of the bundled demo take, is
-removed.  On the real recordings of ``../shared/data`` and the simulator's
-streams: see ``tests/test_cleanup_glitches.py`` and the figures in the report.
+Measured (the figures of ``tests/test_cleanup_glitches.py``).  The clean CMU
+truth of ``tests/kinect_sim.py`` (walks with hops and added pirouettes, salsa
+with spins) needs at most 141 m/s^2 and 558 rad/s^2 over a one-frame chord:
+none of its samples is removed, nor a kick at 8 m/s or a head flick.  In the
+bundled demo take only the CMU capture's own jumps go (the lead's feet at 5.1
+and 5.9 s).  Of the simulator's glitches (its four profiles x four motions x
+three seeds, swaps off) 76 % of the samples are removed, with 15 good samples
+(0.4 % as many); most of the rest move a joint with its child while their
+bone stays within 20 % and 45 degrees.  The real recordings lose 0-1.4 % of
+their samples: MSRC-12 6-31 glitches a minute, PRECOG 18-99, UTKinect 7-23,
+MSR Action3D 0-75, Labanotation 0-89, KERAAL 66-177.
 """
 
 from __future__ import annotations
@@ -52,15 +60,16 @@ STEP = "glitches"
 
 # The longest glitch: a Kinect's lost joint comes back within 1-5 frames (the issue).
 MAX_GLITCH_FRAMES = 5
-# A smaller excursion is jitter, the smoothing's job (metres): the issue's glitches throw a joint
-# 10 cm or more; at 6 cm MSRC-12's flickering bone lengths (a forearm of 21 or 28 cm from one
-# frame to the next) counted 52 a minute.
+# A smaller excursion is jitter, the smoothing's job (metres).  At 6 cm MSRC-12's flickering
+# bone lengths (a forearm of 21 or 28 cm from one frame to the next) count 65 glitches a
+# minute, at 8 cm 20; the simulator's glitches (10 cm and more) are found alike at 6-10 cm.
 MIN_JUMP_M = 0.08
 # A joint's threshold is at least this many times its median distance from its neighbours'
 # chord (Gaussian jitter stays within 3 times it; the bone and body tests below then decide).
 NOISE_FACTOR = 5.0
 # A human joint's acceleration (m/s^2): over a one-frame chord the clean CMU truth needs at
-# most 141 (a hop's landing in 131_01); 40 % above.
+# most 141 (a hop's landing in 131_01); 40 % above.  A glitch of a frame must then throw the
+# joint 11 cm at 30 frames a second to be impossible; smaller or longer ones need the bones.
 MAX_ACCELERATION_M_S2 = 200.0
 # A bone breaks when its length is off its anchors' by this fraction (the truth's bones keep
 # theirs; the simulator's breathe by 3-12 % over seconds, which the anchors follow), or this
@@ -79,6 +88,9 @@ TURN_NOISE_FACTOR = 6.0
 # A candidate's first sample is off its neighbours' chord by this fraction of the threshold
 # (a glitch's first sample is off by half its jump at least, as the next may be one too).
 SCREEN_FRACTION = 0.5
+# A run's anchor lies on the path beyond it within this fraction of the run's excursion:
+# at 1 the simulator's glitch samples go 80 % (76 % at 0.5), but good ones 4 times as many.
+ANCHOR_FRACTION = 0.5
 # Frames enough for a take's noise scales; frames processed at once.
 NOISE_SAMPLE_FRAMES = 20000
 CHUNK_FRAMES = 16384
@@ -152,32 +164,53 @@ def _flag_joint(take: _Take, flags: np.ndarray, j: int, max_frames: int) -> None
     parent = int(js.parents[j])
     children = js.children(j)
     n_frames = take.track.n_frames
-    found = []                                                     # (start, length, score)
+    found = []                                                     # (score, start, length)
     for length in range(1, max_frames + 1):
         a = starts[(starts >= 1) & (starts + length < n_frames)]
         a = a[take.all_seen(j, a - 1, a + length)]
         if not len(a):
             continue
         near, impossible = _off_chord(take.p[:, j], take.t, a, length)
-        ok = near > threshold
+        ok = (near > threshold) & _anchors_on_path(take, j, a, length, near)
         if not ok.any():
             continue
         a, near, glitch = a[ok], near[ok], impossible[ok]
         if parent >= 0:
-            glitch |= _bone_breaks(take, parent, j, a, length)
+            glitch |= _bone_breaks(take, parent, j, a, length, flags[:, parent])
             glitch |= flags[a[:, None] + np.arange(length), parent].all(axis=1)
         if len(children):
             broken = np.ones(len(a), dtype=bool)
             for c in children:
                 broken &= _bone_breaks(take, j, int(c), a, length)
             glitch |= broken
-        found += zip(a[glitch].tolist(), [length] * int(glitch.sum()), near[glitch].tolist())
+        found += zip((-near[glitch]).tolist(), a[glitch].tolist(), [length] * int(glitch.sum()))
     # A glitch's neighbour seems off the chord through the glitch by half its jump: the run
     # furthest off its chord goes first, and a run anchored on a glitch already found is not one.
     mine = flags[:, j]
-    for start, length, _ in sorted(found, key=lambda run: -run[2]):
+    for _, start, length in sorted(found):
         if not (mine[start - 1] or mine[start + length]):
             mine[start:start + length] = True
+
+
+def _anchors_on_path(take: _Take, j: int, a: np.ndarray, length: int, near: np.ndarray) -> np.ndarray:
+    """(n,) bool: each anchor of the runs lies on the chord through the sample beyond it
+    and the other anchor (within half the run's own excursion ``near``), or that sample
+    is unseen.  A glitch's neighbour seems off the chord through the glitch by half its
+    jump, but then its anchor in the glitch is off the path too."""
+    n = take.track.n_frames
+    out = np.ones(len(a), dtype=bool)
+    for anchor, beyond, other in ((a - 1, a - 2, a + length), (a + length, a + length + 1, a - 1)):
+        has = (beyond >= 0) & (beyond < n)
+        has[has] = take.seen[beyond[has], j]
+        if not has.any():
+            continue
+        lo, hi = np.minimum(beyond[has], other[has]), np.maximum(beyond[has], other[has])
+        t0, t1 = take.t[lo], take.t[hi]
+        f = ((take.t[anchor[has]] - t0) / np.where(t1 > t0, t1 - t0, 1.0))[:, None]
+        v = take.p[:, j]
+        d = v[anchor[has]] - (v[lo] + f * (v[hi] - v[lo]))
+        out[has] &= np.sqrt(np.einsum("ij,ij->i", d, d)) < ANCHOR_FRACTION * near[has]
+    return out
 
 
 def _chord_offsets(p: np.ndarray, t: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -221,12 +254,16 @@ def _off_chord(v: np.ndarray, t: np.ndarray, a: np.ndarray, length: int):
     return near, impossible
 
 
-def _bone_breaks(take: _Take, parent: int, child: int, a: np.ndarray, length: int) -> np.ndarray:
+def _bone_breaks(take: _Take, parent: int, child: int, a: np.ndarray, length: int,
+                 parent_glitches: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: the bone parent -> child breaks in every sample of the runs of ``length``
-    starting at frames ``a`` (False where the parent is not seen over run and anchors)."""
+    starting at frames ``a`` (False where either joint is unseen over run and anchors, or
+    where ``parent_glitches`` (F,) marks the parent there: a bone to a glitch says nothing)."""
     p, t = take.p, take.t
     out = np.zeros(len(a), dtype=bool)
     whole = take.all_seen(parent, a - 1, a + length) & take.all_seen(child, a - 1, a + length)
+    if parent_glitches is not None:
+        whole &= ~parent_glitches[a[:, None] + np.arange(-1, length + 1)].any(axis=1)
     if not whole.any():
         return out
     a = a[whole]

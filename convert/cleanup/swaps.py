@@ -138,7 +138,8 @@ class _Body:
         mirror = js.mirror
         self.lateral = np.flatnonzero(mirror != np.arange(len(js)))
         # A limb starts at a lateral joint whose parent is on the midline (shoulder, hip).
-        roots = [j for j in self.lateral if js.parents[j] >= 0 and mirror[js.parents[j]] == js.parents[j]]
+        roots = [j for j in self.lateral
+                 if js.parents[j] >= 0 and mirror[js.parents[j]] == js.parents[j]]
         pairs = []
         for r in roots:
             m = int(mirror[r])
@@ -294,7 +295,7 @@ def _whole_body_path(track: Track, seen: np.ndarray, body: _Body) -> np.ndarray:
         if body.feet:
             feet, feet_ok = _gather(track, seen, keys, np.asarray(body.feet).ravel())
             mirror_cost += FOOT_WEIGHT * _feet_agree(feet, feet_ok, facing, body.up)
-    return _spread(track.n_frames, keys, _two_state_path(mirror_cost, switch + _switch_prior(track, keys)))
+    return _path(track, keys, mirror_cost, switch)
 
 
 def _gather(track: Track, seen: np.ndarray, keys: np.ndarray, joints: np.ndarray):
@@ -315,6 +316,12 @@ def _facing(torso: np.ndarray, ok: np.ndarray, up: np.ndarray) -> np.ndarray:
     good = pairs.any(axis=1) & (norm > 1e-6)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(good[:, None], f / norm[:, None], np.nan)
+
+
+def _path(track: Track, keys: np.ndarray, mirror_cost: np.ndarray, switch: np.ndarray) -> np.ndarray:
+    """(F,) bool: the cheapest two-state path over the key frames, on every frame."""
+    on_keys = _two_state_path(mirror_cost, switch + _switch_prior(track, keys))
+    return _spread(track.n_frames, keys, on_keys)
 
 
 def _switch_prior(track: Track, keys: np.ndarray) -> np.ndarray:
@@ -358,7 +365,7 @@ def _limb_path(track: Track, seen: np.ndarray, body: _Body, left: np.ndarray,
         return np.zeros(track.n_frames, dtype=bool)
     switch = _switch_costs(track, seen, keys, joints, partner)
     mirror_cost = SWAP_PRIOR + LENGTH_WEIGHT * _attach_cost(track, seen, body, keys, left, right)
-    return _spread(track.n_frames, keys, _two_state_path(mirror_cost, switch + _switch_prior(track, keys)))
+    return _path(track, keys, mirror_cost, switch)
 
 
 def _attach_cost(track: Track, seen: np.ndarray, body: _Body, keys: np.ndarray,
@@ -498,7 +505,9 @@ def _report(whole: np.ndarray, limbs: list[tuple[str, np.ndarray]]) -> StepRepor
     for _, mask in limbs:
         frames |= mask
     parts = [f"{n} {kind}" for kind, n in counts.items() if n]
-    summary = f"{total} swap{'s' if total != 1 else ''} undone" + (f" ({', '.join(parts)})" if parts else "")
+    summary = f"{total} swap{'s' if total != 1 else ''} undone"
+    if parts:
+        summary += f" ({', '.join(parts)})"
     marks = tuple(sorted((int(f), "swap") for _, first in starts for f in first))
     figures = {"swaps": float(total), "whole_body": float(counts["whole-body"]),
                "arm": float(counts["arm"]), "leg": float(counts["leg"]),
