@@ -7,41 +7,49 @@ seems to flip by about 180 degrees in 33 ms, which no body does.  Limbs
 crossing in the sensor's view (legs in a turn) trade labels on their own.
 
 Method.  Each swap is a two-state path over the take, "labels as recorded"
-or "labels mirrored", chosen by dynamic programming (Viterbi) over
+or "labels mirrored", chosen by dynamic programming (Viterbi); first for the
+torso (shoulders and hips, whose labels are the whole body's: every joint is
+mirrored with them), then for each pair of limbs below it (the arms from the
+elbows, the legs from the knees) against the torso so labelled.  The costs:
 
 - a *switch cost* between consecutive frames where the joints are seen: how
   much better the recorded labels continue the previous frame than the
-  mirrored ones, from every left/right joint (each a Cauchy term
-  ``log(1 + (d / s)^2)`` of its distance ``d`` to the previous frame's joint,
-  the scale ``s`` growing with the time between the frames, so that a long
-  gap costs nothing either way and resets continuity), plus, for the whole
-  body, the torso's turn between the frames against its turn if mirrored.
-  A negative switch cost is a swap's edge;
-- a small *cost of mirroring* each frame, which anchors each stretch that
-  continuity alone cannot place (after a long gap, at the start): the
-  sensor's labels are believed by default; a torso whose recorded labels
-  face away from the sensor (more than ``AWAY_LIMIT_DEG``) is a dancer's true
-  back, since a Kinect's swap makes a back look like a front; feet point
-  forward, so feet pointing against the recorded facing favour mirroring.
-  For a single limb, the bone that attaches it (hip to knee, shoulder to
-  elbow) keeps its length only with the right labels.
+  mirrored ones, from each joint (a Cauchy term ``log(1 + (d / s)^2)`` of its
+  distance ``d`` to the previous frame's joint, the scale ``s`` growing with
+  the time between the frames, so that a long gap costs nothing either way
+  and resets continuity), plus, for the torso, its turn between the frames
+  against its turn if mirrored; a negative switch cost is a swap's edge.  A
+  change of labels also costs ``SWITCH_PRIOR`` while the sensor tracks the
+  body (nothing across a gap, after which a sensor labels it afresh);
+- a small *cost of mirroring* each frame, which places each stretch that
+  continuity alone cannot (after a long gap, at the start): the sensor's
+  labels are believed by default; a torso whose recorded labels face away
+  from the sensor (more than ``AWAY_LIMIT_DEG``) is a dancer's true back,
+  since a Kinect's swap makes a back look like a front; feet point forward,
+  so feet pointing against the recorded facing favour mirroring.  For a pair
+  of limbs, the bones that attach them (hip to knee, shoulder to elbow) keep
+  their lengths only with the right labels.
 
 Only the path's *switches* need continuity, so a full turn stays one
 continuous turn: the stretch facing away is mirrored back, the stretches
 facing the sensor are kept, and a genuine turn recorded with the right
-labels has no edge to undo.  The path costs one scalar pass per pair of
-states (2 x 108,000 steps an hour); everything else is vectorised, in
+labels has no edge to undo.  The path costs one scalar pass per pass (about
+25 ms for an hour's 108,000 frames); everything else is vectorised, in
 chunks of frames to bound memory.
 
-Measured.  On the real recordings of ``../shared/data`` (MSRC-12, PRECOG,
-UTKinect, MSR Action3D, Labanotation, KERAAL: all facing the sensor) the
-recorded facing stays within 76 degrees of the sensor and never turns more
-than 90 degrees in a frame, and the feet point along it in 84-100 % of the
-frames (the cue's reliability): no whole-body swap is found there.  On the
-bundled demo take (CMU salsa turned Kinect-like with true labels: 47 % of
-its frames face away, 3 full spins, up to 20 degrees a frame) nothing is
-changed; with its labels mirrored wherever it faces away, as a Kinect's, every
-frame is restored (``tests/test_cleanup_swaps.py``).
+Measured (``tests/test_cleanup_swaps.py``).  On the real recordings of
+``../shared/data`` (MSRC-12, PRECOG, UTKinect, MSR Action3D, Labanotation,
+KERAAL: all facing the sensor) the recorded facing stays within 76 degrees of
+the sensor and never turns more than 90 degrees in a frame, and the feet
+point along it in 84-100 % of the frames (the feet's reliability): no swap is
+found there.  The bundled demo take (CMU salsa made Kinect-like with its true
+labels: half its frames face away, spins of up to 20 degrees a frame) is left
+as it is; with its labels mirrored wherever it faces away, as a Kinect's,
+every frame comes back, the follow's first stretch (facing away from the
+first frame) placed by the feet.  The simulator's streams (its four
+profiles x four motions x eight seeds: whole-body swaps while facing away,
+limbs swapped where they cross in the sensor's view, drop-outs, lost frames)
+come back with every frame's labels right.
 """
 
 from __future__ import annotations
@@ -478,16 +486,16 @@ def _relabelled(track: Track, seen: np.ndarray, frames: np.ndarray,
     rows = np.flatnonzero(frames)
     if not len(rows):
         return track, seen
-    changes = {}
-    for name in ("positions_m", "states", "orientations_abs"):
-        a = getattr(track, name)
-        if a is not None:
-            a = a.copy()
-            a[rows] = a[rows][:, labels]
-            changes[name] = a
-    seen = seen.copy()
-    seen[rows] = seen[rows][:, labels]
-    return track.replace(**changes), seen
+    arrays = {name: getattr(track, name) for name in ("positions_m", "states", "orientations_abs")}
+    arrays = {name: a for name, a in arrays.items() if a is not None}
+    arrays["seen"] = seen
+    out = {name: a.copy() for name, a in arrays.items()}
+    for lo in range(0, len(rows), CHUNK_FRAMES):
+        r = rows[lo:lo + CHUNK_FRAMES, None]
+        for name, a in arrays.items():
+            out[name][r[:, 0]] = a[r, labels]
+    seen = out.pop("seen")
+    return track.replace(**out), seen
 
 
 def _runs(mask: np.ndarray) -> np.ndarray:
