@@ -27,14 +27,22 @@ before and after) is a glitch when
      by more than a body's angular acceleration allows
      (``MAX_ANGULAR_ACCELERATION_RAD_S2``, at most ``MAX_TURN_DEG``); or all
      the joint's bones to its children break so (it left them behind); or
-   - its parent is a glitch over the whole run and the joint went with it (a
-     wrist's hand, an ankle's foot).
+   - its parent is a glitch over the whole run and the joint left its path too.
+
+   But a joint whose parent (no glitch found) jumped too, by half the joint's
+   jump or more, is left alone: which of them is off is not known, and filling
+   the joint alone would turn its bone round.  Once a joint is taken, each
+   child that jumped too (half the parent's jump or more) goes with it (a
+   wrist's hand, an ankle's foot), for the same reason.
 
 Runs furthest off their chord are taken first, and a run anchored on a glitch
 already taken is not one.  Fast dance passes: a kick or a head flick is fast
 but keeps its bones and stays within a body's acceleration.  Only runs whose
 first sample is off its neighbours' chord by half the threshold are examined,
-so the work is vectorised over a few per cent of the samples.
+so the work is vectorised over a few per cent of the samples.  A run's
+anchors are at most ``MAX_GLITCH_FRAMES`` + 1.5 sensor frames apart in time,
+so that each removal leaves a gap the smoothing fills: in a recording sparser
+than the sensor (UTKinect keeps 5-7 samples a second) a sample is not a glitch.
 
 Measured (the figures of ``tests/test_cleanup_glitches.py``).  The clean CMU
 truth of ``tests/kinect_sim.py`` (walks with hops and added pirouettes, salsa
@@ -42,11 +50,14 @@ with spins) needs at most 141 m/s^2 and 558 rad/s^2 over a one-frame chord:
 none of its samples is removed, nor a kick at 8 m/s or a head flick.  In the
 bundled demo take only the CMU capture's own jumps go (the lead's feet at 5.1
 and 5.9 s).  Of the simulator's glitches (its four profiles x four motions x
-three seeds, swaps off) 76 % of the samples are removed, with 15 good samples
-(0.4 % as many); most of the rest move a joint with its child while their
-bone stays within 20 % and 45 degrees.  The real recordings lose 0-1.4 % of
-their samples: MSRC-12 6-31 glitches a minute, PRECOG 18-99, UTKinect 7-23,
-MSR Action3D 0-75, Labanotation 0-89, KERAAL 66-177.
+three seeds, swaps off) 77 % of the samples are removed, and 36 samples it
+did not throw (1 % as many; mostly children that moved with a thrown
+parent); most of the glitches missed move a joint with its child while their
+bone stays within 20 % and 45 degrees.  The real recordings lose 0-1.3 % of
+their samples: MSRC-12 5-30 glitches a minute, PRECOG 9-86, UTKinect 1-5,
+MSR Action3D 0-75, Labanotation 0-89, KERAAL 38-177; converted with the whole
+cleanup they turn 21 local rotations by more than 90 degrees in a frame where
+the exact conversion turns 150 (26 without this step).
 """
 
 from __future__ import annotations
@@ -55,11 +66,18 @@ import numpy as np
 
 from convert.cleanup import StepReport, Track
 from convert.motion import NOT_TRACKED
+from convert.timing import MAX_GAP_S
 
 STEP = "glitches"
 
-# The longest glitch: a Kinect's lost joint comes back within 1-5 frames (the issue).
+# The longest glitch: a Kinect's lost joint comes back within 1-5 of its frames (the issue),
+# at 30 a second, so a run's anchors are at most that and a half apart in time, and close
+# enough for the smoothing to fill the gap it leaves (MAX_GAP_S).  A recording's own samples
+# may be sparser: UTKinect keeps 5-7 a second, where a removed sample leaves a gap of a third
+# of a second or more; taking those as glitches put 3-14 more rotation jumps over 90 degrees
+# into each UTKinect BVH.
 MAX_GLITCH_FRAMES = 5
+SENSOR_FPS = 30.0
 # A smaller excursion is jitter, the smoothing's job (metres).  At 6 cm MSRC-12's flickering
 # bone lengths (a forearm of 21 or 28 cm from one frame to the next) count 65 glitches a
 # minute, at 8 cm 20; the simulator's glitches (10 cm and more) are found alike at 6-10 cm.
@@ -88,6 +106,9 @@ TURN_NOISE_FACTOR = 6.0
 # A candidate's first sample is off its neighbours' chord by this fraction of the threshold
 # (a glitch's first sample is off by half its jump at least, as the next may be one too).
 SCREEN_FRACTION = 0.5
+# A joint whose parent jumped by this share of its own jump or more is not taken alone: the
+# parent may be the one off (KERAAL: a wrist thrown 7.5 cm, under MIN_JUMP_M, its hand 10).
+PARENT_SHARE = 0.5
 # A run's anchor lies on the path beyond it within this fraction of the run's excursion:
 # at 1 the simulator's glitch samples go 80 % (76 % at 0.5), but good ones 4 times as many.
 ANCHOR_FRACTION = 0.5
@@ -154,29 +175,46 @@ class _Take:
 
 def _flag_joint(take: _Take, flags: np.ndarray, j: int, max_frames: int) -> None:
     """Set ``flags[:, j]`` on the runs of joint ``j`` that are glitches."""
+    parent = int(take.track.joint_set.parents[j])
+    mine = flags[:, j]
+    # A glitch's neighbour seems off the chord through the glitch by half its jump: the run
+    # furthest off its chord goes first, and a run anchored on a glitch already found is not one.
+    for _, start, length in sorted(_glitch_runs(take, flags, j, max_frames)):
+        if not (mine[start - 1] or mine[start + length]):
+            mine[start:start + length] = True
+    if parent >= 0:
+        _moved_with_parent(take, flags, parent, j)
+
+
+def _glitch_runs(take: _Take, flags: np.ndarray, j: int, max_frames: int) -> list:
+    """(-excursion, start, length) of every run of joint ``j`` that passes the tests."""
     offsets = take.offsets[:, j]
     typical = offsets[take.sample][offsets[take.sample] > 0]
-    threshold = max(MIN_JUMP_M, NOISE_FACTOR * float(np.median(typical)) if len(typical) else 0.0)
+    noise = float(np.median(typical)) if len(typical) else 0.0
+    threshold = max(MIN_JUMP_M, NOISE_FACTOR * noise)
     starts = np.flatnonzero(offsets > SCREEN_FRACTION * threshold)
-    if not len(starts):
-        return
     js = take.track.joint_set
     parent = int(js.parents[j])
     children = js.children(j)
-    n_frames = take.track.n_frames
-    found = []                                                     # (score, start, length)
-    for length in range(1, max_frames + 1):
+    n_frames, t = take.track.n_frames, take.t
+    longest_s = min((max_frames + 1.5) / SENSOR_FPS, MAX_GAP_S)
+    found = []
+    for length in range(1, max_frames + 1) if len(starts) else ():
         a = starts[(starts >= 1) & (starts + length < n_frames)]
-        a = a[take.all_seen(j, a - 1, a + length)]
+        a = a[take.all_seen(j, a - 1, a + length) & (t[a + length] - t[a - 1] <= longest_s)]
         if not len(a):
             continue
-        near, impossible = _off_chord(take.p[:, j], take.t, a, length)
+        near, impossible = _off_chord(take.p[:, j], t, a, length)
         ok = (near > threshold) & _anchors_on_path(take, j, a, length, near)
         if not ok.any():
             continue
         a, near, glitch = a[ok], near[ok], impossible[ok]
         if parent >= 0:
             glitch |= _bone_breaks(take, parent, j, a, length, flags[:, parent])
+            # Where the parent (no glitch found) jumped too, by half the joint's jump or more,
+            # which of them is off is not known, and filling the joint alone would turn its
+            # bone round: both are left to the smoothing.  With a parent glitch, the joint goes.
+            glitch &= ~_parent_jumped(take, parent, j, a, length)
             glitch |= flags[a[:, None] + np.arange(length), parent].all(axis=1)
         if len(children):
             broken = np.ones(len(a), dtype=bool)
@@ -184,12 +222,7 @@ def _flag_joint(take: _Take, flags: np.ndarray, j: int, max_frames: int) -> None
                 broken &= _bone_breaks(take, j, int(c), a, length)
             glitch |= broken
         found += zip((-near[glitch]).tolist(), a[glitch].tolist(), [length] * int(glitch.sum()))
-    # A glitch's neighbour seems off the chord through the glitch by half its jump: the run
-    # furthest off its chord goes first, and a run anchored on a glitch already found is not one.
-    mine = flags[:, j]
-    for _, start, length in sorted(found):
-        if not (mine[start - 1] or mine[start + length]):
-            mine[start:start + length] = True
+    return found
 
 
 def _anchors_on_path(take: _Take, j: int, a: np.ndarray, length: int, near: np.ndarray) -> np.ndarray:
@@ -239,19 +272,57 @@ def _off_chord(v: np.ndarray, t: np.ndarray, a: np.ndarray, length: int):
     A path whose acceleration stays below ``A`` keeps within ``A s (T - s) / 2`` of
     its chord at ``s`` seconds into the chord's ``T``.
     """
-    t0, t1 = t[a - 1], t[a + length]
-    span = t1 - t0
-    v0, v1 = v[a - 1], v[a + length]
-    near = np.full(len(a), np.inf)
-    impossible = np.ones(len(a), dtype=bool)
-    for i in range(length):
-        s = t[a + i] - t0
-        f = (s / np.where(span > 0, span, 1.0))[:, None]
-        d = v[a + i] - (v0 + f * (v1 - v0))
-        dist = np.sqrt(np.einsum("ij,ij->i", d, d))
-        near = np.minimum(near, dist)
-        impossible &= dist > MAX_ACCELERATION_M_S2 * s * (span - s) / 2.0
-    return near, impossible
+    off, s, span = _chord_residuals(v, t, a, length)
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", off, off))
+    bound = MAX_ACCELERATION_M_S2 * s * (span[:, None] - s) / 2.0
+    return dist.min(axis=1), (dist > bound).all(axis=1)
+
+
+def _chord_residuals(v: np.ndarray, t: np.ndarray, a: np.ndarray, length: int):
+    """(n, L, 3) each run sample of ``v`` (F, 3) minus the anchors' chord at its time,
+    (n, L) its time from the first anchor and (n,) the anchors' time apart (seconds)."""
+    run = a[:, None] + np.arange(length)
+    t0 = t[a - 1]
+    span = t[a + length] - t0
+    s = t[run] - t0[:, None]
+    f = (s / np.where(span > 0, span, 1.0)[:, None])[..., None]
+    v0, v1 = v[a - 1][:, None], v[a + length][:, None]
+    return v[run] - (v0 + f * (v1 - v0)), s, span
+
+
+def _moved_with_parent(take: _Take, flags: np.ndarray, parent: int, j: int) -> None:
+    """Flag joint ``j`` over its parent's glitches where it jumped too, by PARENT_SHARE of
+    the parent's jump or more in some sample (a wrist's hand, an ankle's foot): kept, it
+    would point its bone anywhere once the parent's gap is filled.  A joint that stayed on
+    its path keeps its bone once the parent is back on its own."""
+    mine, theirs = flags[:, j], flags[:, parent]
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], theirs, [False]]).astype(np.int8)))
+    starts, stops = edges[::2], edges[1::2]
+    for length in np.unique(stops - starts):
+        a = starts[stops - starts == length]
+        a = a[(a >= 1) & (a + length < len(mine))]
+        a = a[take.all_seen(j, a - 1, a + length) & take.all_seen(parent, a - 1, a + length)]
+        if not len(a):
+            continue
+        own, _, _ = _chord_residuals(take.p[:, j], take.t, a, length)
+        carried, _, _ = _chord_residuals(take.p[:, parent], take.t, a, length)
+        jumped = (np.linalg.norm(own, axis=-1)
+                  >= PARENT_SHARE * np.linalg.norm(carried, axis=-1)).any(axis=1)
+        mine[a[jumped, None] + np.arange(length)] = True
+
+
+def _parent_jumped(take: _Take, parent: int, j: int, a: np.ndarray, length: int) -> np.ndarray:
+    """(n,) bool: over the runs of ``length`` from frames ``a``, the parent is off its chord
+    by at least PARENT_SHARE of joint ``j``'s distance off its own in every sample (False
+    where the parent is not seen over runs and anchors)."""
+    out = np.zeros(len(a), dtype=bool)
+    seen = take.all_seen(parent, a - 1, a + length)
+    if seen.any():
+        own, _, _ = _chord_residuals(take.p[:, j], take.t, a[seen], length)
+        carried, _, _ = _chord_residuals(take.p[:, parent], take.t, a[seen], length)
+        out[seen] = (np.linalg.norm(carried, axis=-1)
+                     >= PARENT_SHARE * np.linalg.norm(own, axis=-1)).all(axis=1)
+    return out
 
 
 def _bone_breaks(take: _Take, parent: int, child: int, a: np.ndarray, length: int,
