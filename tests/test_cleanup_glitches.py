@@ -102,6 +102,39 @@ def test_a_wrist_taking_its_hand_along_loses_both():
     assert_only(t, out, range(80, 83), [J("WristRight"), J("HandRight")])
 
 
+def test_a_wrist_thrown_one_way_and_its_hand_another_lose_both():
+    # The hand's own jump (7 cm) is jitter-sized, but kept it would turn round on the
+    # wrist's filled gap.
+    p = dancer(np.zeros(200), swing_deg=35.0, seed=13, jitter_m=0.002)
+    p[80:82, J("WristRight")] += [0.12, 0.0, 0.0]
+    p[80:82, J("HandRight")] += [0.0, 0.07, 0.0]
+    t = track(p)
+    out, _ = remove_glitches(t)
+    assert_only(t, out, range(80, 82), [J("WristRight"), J("HandRight")])
+
+
+def test_a_hand_whose_wrist_jumped_too_is_not_taken_alone():
+    # The wrist off by 6 cm (jitter-sized, kept), the hand by 12: filling the hand alone
+    # would turn it round on the wrist left where it was; the smoothing takes both.
+    p = dancer(np.zeros(200), swing_deg=35.0, seed=14, jitter_m=0.002)
+    p[100:102, J("WristLeft")] += [0.0, 0.0, -0.06]
+    p[100:102, J("HandLeft")] += [0.0, 0.0, -0.12]
+    t = track(p)
+    out, report = remove_glitches(t)
+    assert out is t, report.summary
+
+
+def test_a_sample_of_a_sparse_recording_is_no_glitch():
+    # Seven samples a second (as UTKinect keeps): a removed sample would leave a gap of
+    # 0.3 s, more than a Kinect's glitch of 1-5 frames.
+    p = dancer(np.zeros(200), swing_deg=35.0, seed=15)
+    p[100, J("HandLeft")] += jump(0.3)
+    t = track(p)
+    sparse = t.replace(times_s=np.arange(200) / 7.0)
+    assert remove_glitches(t)[1].figures["samples"] == 1
+    assert remove_glitches(sparse)[1].figures["samples"] == 0
+
+
 def test_a_foot_glitch_marked_inferred_is_removed():
     p = dancer(np.zeros(200), swing_deg=35.0, seed=5)
     p[120:122, J("FootRight")] += jump(0.2)
