@@ -103,6 +103,7 @@ class PreviewPane(QtWidgets.QWidget):
         # What was drawn last (frame, reconstructed, bodies), redrawn when Overlay toggles.
         self._last_drawn: tuple[Frame, np.ndarray, list[int], np.ndarray | None] | None = None
         self._cleaned: dict[int, np.ndarray] = {}
+        self._recorded_to_raw: dict = {}  # body slot -> BVH positions into the raw frame
         self._live_timer = QtCore.QTimer(self)
         self._live_timer.setInterval(LIVE_PAINT_MS)
         self._live_timer.timeout.connect(self._paint_live)
@@ -209,6 +210,7 @@ class PreviewPane(QtWidgets.QWidget):
         self._motion = None
         self._recorded = {}
         self._cleaned = {}
+        self._recorded_to_raw = {}
         self._last_drawn = None
         self.errors_m = None
         self.status.clear()
@@ -278,15 +280,31 @@ class PreviewPane(QtWidgets.QWidget):
             self._show_error("; ".join(problems))
 
     def set_cleaned(self, motion: Motion, cleaned_m: dict[int, np.ndarray] | None,
-                    summary: str = "") -> None:
+                    summary: str = "", frame_change: np.ndarray | None = None) -> None:
         """The cleaned motion of the recording under review: ``cleaned_m`` maps a body
         slot to its cleaned positions (frames, joints, 3), on ``motion``'s frames
-        (None: none).  The raw view draws it as the ``cleaned`` layer, and the BVH's
-        errors are measured against it, as the BVH was made from it; ``summary`` says
-        what cleanup repaired.  Ignored if ``motion`` is no longer the one shown."""
+        (None: none), in the cleaned frame, which ``frame_change`` (4, 4) took the raw
+        frame to (levelling the floor).  Everything is drawn in the raw frame: the
+        raw view draws the cleaned motion as the ``cleaned`` layer, and the BVH's
+        errors are measured against it, as the BVH was made from it.  A BVH made
+        from the cleaned motion is in the cleaned frame too, one made without
+        cleanup in the raw frame: each file is placed in the one it fits.
+        ``summary`` says what cleanup repaired.  Ignored if ``motion`` is no longer
+        the one shown."""
         if motion is not self._motion:
             return
-        self._cleaned = dict(cleaned_m) if cleaned_m else {}
+        change = np.eye(4) if frame_change is None else np.asarray(frame_change, dtype=np.float64)
+        rotation, shift = change[:3, :3], change[:3, 3]
+
+        def to_raw(p_m):  # p_cleaned = R p_raw + t
+            return (np.asarray(p_m, dtype=np.float64) - shift) @ rotation
+
+        self._cleaned = {body: to_raw(p) for body, p in (cleaned_m or {}).items()}
+        self._recorded_to_raw = {}
+        for body, rec in self._recorded.items():
+            cleaned = (cleaned_m or {}).get(body)
+            if cleaned is not None and _fits_better(rec, motion, cleaned, self._cleaned[body]):
+                self._recorded_to_raw[body] = to_raw
         if summary:
             self.status.setText(f"{self.status.text()}; errors against the cleaned motion "
                                 f"(cleanup: {summary})")
@@ -303,6 +321,8 @@ class PreviewPane(QtWidgets.QWidget):
         reconstructed = np.full(frame.positions_m.shape, np.nan)
         for body, rec in self._recorded.items():
             reconstructed[body] = rec.positions_m[rec.frame_at(since_start_s)]
+            if body in self._recorded_to_raw:
+                reconstructed[body] = self._recorded_to_raw[body](reconstructed[body])
         cleaned = None
         if self._cleaned:
             cleaned = np.full(frame.positions_m.shape, np.nan)
@@ -454,3 +474,17 @@ class PreviewPane(QtWidgets.QWidget):
         box.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
         box.setModal(False)
         box.show()
+
+
+def _fits_better(rec: BvhReconstruction, motion: Motion, cleaned_m: np.ndarray,
+                 cleaned_raw_m: np.ndarray) -> bool:
+    """Whether the BVH ``rec`` lies in the cleaned frame (made with cleanup) rather than
+    the raw one: its joints nearer ``cleaned_m`` than ``cleaned_raw_m`` (the same
+    motion in the raw frame), over a hundred frames spread through the take."""
+    frames = np.linspace(0, motion.n_frames - 1, min(100, motion.n_frames)).astype(int)
+    at = [rec.frame_at(float(motion.times_s[i] - motion.times_s[0])) for i in frames]
+    bvh = rec.positions_m[at]
+    to_cleaned = np.linalg.norm(bvh - cleaned_m[frames], axis=-1)
+    to_raw = np.linalg.norm(bvh - cleaned_raw_m[frames], axis=-1)
+    both = np.isfinite(to_cleaned) & np.isfinite(to_raw)
+    return bool(both.any() and np.median(to_cleaned[both]) < np.median(to_raw[both]))

@@ -428,8 +428,9 @@ class MainWindow(QtWidgets.QMainWindow):
                      for k, (_, report) in enumerate(results.values(), 1)]
         summary = "; ".join(summaries)
         marks = sorted(m for _, report in results.values() for m in report.marks)
+        reports = [report for _, report in results.values()]
         self.preview.set_cleaned(motion, {body: positions for body, (positions, _) in results.items()},
-                                 summary)
+                                 summary, frame_change=reports[0].frame_change if reports else None)
         self.review.set_marks(marks, summary)
 
     def _review_cleanup_failed(self, exc: Exception) -> None:

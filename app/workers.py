@@ -94,17 +94,15 @@ def _convert(recording, out: Path, name: str, options: dict, overwrite: bool):
 
 @thread_worker(start_thread=False, ignore_errors=True)
 def _clean(motion: Motion):
-    from convert.cleanup import clean_body
+    from convert.cleanup import clean_bodies
     from convert.timing import dancers
 
     try:
         bodies = dancers(motion)
-        results = {}
-        for k, body in enumerate(bodies):
-            yield Progress(k / max(len(bodies), 1), f"cleaning dancer {k + 1} of {len(bodies)}")
-            cleaned, report = clean_body(motion, body)
-            results[body] = (cleaned.positions_m[:, 0], report)
-        return motion, results
+        yield Progress(0.0, "cleaning up the motion")
+        cleaned = clean_bodies(motion, bodies)
+        return motion, {body: (one.positions_m[:, 0], report)
+                        for body, (one, report) in zip(bodies, cleaned)}
     except DancecapError:
         raise
     except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
@@ -113,8 +111,9 @@ def _clean(motion: Motion):
 
 def cleanup_worker(motion: Motion) -> GeneratorWorker:
     """A worker (not started) cleaning every dancer of ``motion`` as a conversion would
-    (:func:`convert.cleanup.clean_body`); returns ``(motion, {body slot: (cleaned
-    positions (frames, joints, 3), CleanupReport)})``, on ``motion``'s frames."""
+    (:func:`convert.cleanup.clean_bodies`: one floor for all); returns ``(motion, {body
+    slot: (cleaned positions (frames, joints, 3), CleanupReport)})``, on ``motion``'s
+    frames and in the cleaned (levelled) frame."""
     return _clean(motion)
 
 
@@ -134,11 +133,16 @@ def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathL
 
 
 def fill_summary(results: list) -> str:
-    """What the conversion filled for each dancer (the sensor's gaps), one line; "" if
-    nothing was filled."""
-    filled = [f"dancer {k}: {r.report.summary()}" for k, r in enumerate(results, 1)
-              if r.report.filled_fraction > 0]
-    return "; ".join(filled)
+    """What the conversion repaired for each dancer, one line: what cleanup did and
+    what resampling still filled (the sensor's gaps); "" if nothing at all."""
+    parts = []
+    for k, r in enumerate(results, 1):
+        said = [f"cleanup: {r.cleanup.summary()}"] if r.cleanup is not None and r.cleanup.summary() else []
+        if r.report.filled_fraction > 0:
+            said.append(r.report.summary())
+        if said:
+            parts.append(f"dancer {k}: {'; '.join(said)}")
+    return " | ".join(parts)
 
 
 def start_worker(worker: GeneratorWorker) -> None:

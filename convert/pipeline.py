@@ -32,7 +32,7 @@ from typing import Callable, Generator
 import numpy as np
 
 from convert.bvh import write_bvh
-from convert.cleanup import CleanupReport, clean_body
+from convert.cleanup import CleanupReport, clean_bodies, clean_body
 from convert.errors import ConvertError, OutputExists
 from convert.motion import Motion
 from convert.names import BVH_SUFFIX, bvh_paths
@@ -47,7 +47,7 @@ from convert.timing import MAX_GAP_S, FillReport, dancers, resample_body
 METHODS = ("exact", "paper")
 UNITS = tuple(UNITS_PER_M)
 # Whether a conversion cleans the motion first unless told (the CLI's --clean, the settings).
-CLEAN_DEFAULT = False
+CLEAN_DEFAULT = True
 
 __all__ = ["METHODS", "PROFILES", "UNITS", "ROTATION_ORDERS", "CLEAN_DEFAULT", "Cancelled", "Converted",
            "check_options", "convert_body", "convert_steps", "convert_to_bvh_files", "output_paths"]
@@ -210,12 +210,24 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
             if path.exists():
                 raise OutputExists("already exists", path=path)
     results = []
-    steps = 2 * len(bodies)
+    steps = 2 * len(bodies) + clean
+    cleaned = None
+    if clean:
+        yield 0.0, "cleaning up the motion"
+        # All dancers at once, so that they are levelled to one floor.
+        cleaned = clean_bodies(motion, bodies, max_gap_s=max_gap_s)
     for k, (body, path) in enumerate(zip(bodies, paths)):
-        yield 2 * k / steps, f"solving dancer {k + 1} of {len(bodies)}"
-        converted = convert_body(motion, body, method=method, profile=profile, units=units, fps=fps,
-                                 rotation_order=rotation_order, max_gap_s=max_gap_s, clean=clean)
-        yield (2 * k + 1) / steps, f"writing {path.name}"
+        yield (2 * k + clean) / steps, f"solving dancer {k + 1} of {len(bodies)}"
+        options = dict(method=method, profile=profile, units=units, fps=fps,
+                       rotation_order=rotation_order, max_gap_s=max_gap_s)
+        if cleaned is None:
+            converted = convert_body(motion, body, clean=False, **options)
+        else:
+            one, report = cleaned[k]
+            cleaned[k] = None  # each dancer's cleaned arrays go once solved
+            converted = replace(convert_body(one, 0, clean=False, **options), body=body,
+                                cleanup=report)
+        yield (2 * k + 1 + clean) / steps, f"writing {path.name}"
         write_bvh(path, converted.rig, converted.root_position, converted.euler_deg,
                   converted.frame_time_s, overwrite=overwrite)
         results.append(replace(converted, path=path))

@@ -149,7 +149,9 @@ def test_review_a_recorded_take_names_it_and_ctrl_r_goes_back_to_live(qtbot, win
     assert "2 dancers" in window.review.banner_text
     assert "Reviewing duet.ktake" in window.status_labels["source"].text()
     window.review.seek(100)
-    qtbot.waitUntil(lambda: window.preview.errors_m is not None, timeout=3000)
+    # The BVH was made from the cleaned (levelled) motion: once cleanup has run the preview
+    # measures it against that, in one frame with the raw joints.
+    qtbot.waitUntil(lambda: "cleaned" in window.preview.raw_view.layer_names(), timeout=TIMEOUT_MS)
     errors = window.preview.errors_m[np.isfinite(window.preview.errors_m)]
     assert errors.size and np.mean(errors) < 0.03
     # Ctrl+R while reviewing: back to live first, then the live source records.

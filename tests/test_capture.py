@@ -435,7 +435,8 @@ def test_what_the_conversion_filled_reaches_the_user(qtbot, controller, tmp_path
     controller.notice.connect(notices.append)
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         controller.convert_take(take)
-    assert any(text.startswith("gaps.ktake: dancer 1: filled") for text in notices), notices
+    said = [text for text in notices if text.startswith("gaps.ktake: dancer 1: ")]
+    assert said and "filled" in said[0], notices  # cleanup's gap filling, or the resampler's
 
 
 def test_a_take_still_being_written_is_not_converted_yet(qtbot, controller, monkeypatch):

@@ -121,6 +121,40 @@ def test_convert_body_reports_the_time_of_each_step(data_dir):
     motion = read_dataset(data_dir / "msrc-12" / "P1_1_1_p06.csv")
     timings: dict[str, float] = {}
     converted = convert_body(motion, 0, timings=timings)
-    assert set(timings) == {"resample", "rig", "solve", "euler"}
+    assert set(timings) == {"cleanup", "resample", "rig", "solve", "euler"}
     assert all(seconds > 0 for seconds in timings.values())
+    raw_timings: dict[str, float] = {}
+    convert_body(motion, 0, clean=False, timings=raw_timings)
+    assert raw_timings["cleanup"] < 0.01 < timings["cleanup"]
     assert converted.euler_deg.shape == (converted.frames, len(converted.rig), 3)
+
+
+def test_cleanup_is_on_by_default_and_off_is_the_exact_conversion(tmp_path, data_dir):
+    src = data_dir / "precog-2016/Seq1_1.csv"
+    on, off = tmp_path / "on.bvh", tmp_path / "off.bvh"
+    _, _, err_on = run_cli("convert", str(src), "-o", str(on), check_rc=0)
+    _, _, err_off = run_cli("convert", str(src), "-o", str(off), "--clean", "off", check_rc=0)
+    assert "; cleanup: " in err_on and "swaps undone" in err_on
+    assert "no cleanup" in err_off
+    # check measures each file against what it was made from, and keeps cleanup's
+    # corrections apart from the solver's error.
+    _, text, _ = run_cli("check", str(on), "--against", str(src), check_rc=0)
+    assert "cleanup (not the solver's error):" in text and "joints moved" in text
+    _, j_on, _ = run_cli("check", str(on), "--against", str(src), "--json", check_rc=0)
+    _, j_off, _ = run_cli("check", str(off), "--against", str(src), "--json", "--clean", "off",
+                          check_rc=0)
+    on_report, off_report = json.loads(j_on), json.loads(j_off)
+    assert on_report["overall"]["mean"] <= 0.1 and off_report["overall"]["mean"] <= 0.1
+    assert off_report["cleanup"] is None
+    moved = on_report["cleanup"]["moved"]
+    assert moved["samples"] > 0 and moved["mean_mm"] > 0
+    # The cleaned BVH against the raw recording: the corrections show up as error there.
+    _, j_mixed, _ = run_cli("check", str(on), "--against", str(src), "--json", "--clean", "off",
+                            check_rc=0)
+    assert json.loads(j_mixed)["overall"]["mean"] > on_report["overall"]["mean"]
+
+
+def test_clean_takes_on_or_off_only(tmp_path, data_dir):
+    src = data_dir / "msrc-12/P1_1_1_p06.csv"
+    rc, _, err = run_cli("convert", str(src), "-o", str(tmp_path / "x.bvh"), "--clean", "maybe")
+    assert rc == 2 and "expected on or off" in err and "\n" not in err.strip()

@@ -6,6 +6,7 @@ import re
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from convert import pipeline
@@ -35,19 +36,31 @@ def run_steps(generator):
 
 
 def test_steps_come_before_each_solve_and_write_and_return_the_files(duet, tmp_path):
-    steps, results = run_steps(convert_steps(duet, tmp_path, name="duet", units="m"))
+    steps, results = run_steps(convert_steps(duet, tmp_path, name="duet", units="m", clean=False))
     assert steps == [(0.0, "solving dancer 1 of 2"), (0.25, "writing duet_dancer1.bvh"),
                      (0.5, "solving dancer 2 of 2"), (0.75, "writing duet_dancer2.bvh"),
                      (1.0, "done")]
     assert [r.path for r in results] == [tmp_path / "duet_dancer1.bvh", tmp_path / "duet_dancer2.bvh"]
     for r in results:
-        assert read_bvh(r.path).n_frames == r.frames > 0
+        assert read_bvh(r.path).n_frames == r.frames > 0 and r.cleanup is None
+
+
+def test_with_cleanup_all_dancers_are_cleaned_first_on_one_floor(duet, tmp_path):
+    steps, results = run_steps(convert_steps(duet, tmp_path, name="duet", units="m", clean=True))
+    assert steps == [(0.0, "cleaning up the motion"), (0.2, "solving dancer 1 of 2"),
+                     (0.4, "writing duet_dancer1.bvh"), (0.6, "solving dancer 2 of 2"),
+                     (0.8, "writing duet_dancer2.bvh"), (1.0, "done")]
+    assert [r.body for r in results] == [0, 1]
+    reports = [r.cleanup for r in results]
+    assert all(report is not None and report.summary() for report in reports)
+    # One floor for the couple: both were levelled by the same change of frame.
+    np.testing.assert_allclose(reports[0].frame_change, reports[1].frame_change)
 
 
 def test_nothing_is_written_before_the_first_step_is_asked_for(duet, tmp_path):
     steps = convert_steps(duet, tmp_path, name="duet")
     assert list(tmp_path.iterdir()) == []
-    assert next(steps) == (0.0, "solving dancer 1 of 2")
+    assert next(steps) == (0.0, "cleaning up the motion")
     steps.close()
     assert list(tmp_path.iterdir()) == []
 
@@ -73,7 +86,8 @@ def test_cancel_between_dancers_leaves_the_first_file_complete_and_no_second(due
 
     with pytest.raises(Cancelled):
         convert_to_bvh_files(duet, tmp_path, name="duet", progress=progress, cancel=cancel)
-    assert seen == ["solving dancer 1 of 2", "writing duet_dancer1.bvh", "solving dancer 2 of 2"]
+    assert seen == ["cleaning up the motion", "solving dancer 1 of 2", "writing duet_dancer1.bvh",
+                    "solving dancer 2 of 2"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["duet_dancer1.bvh"]
     assert read_bvh(tmp_path / "duet_dancer1.bvh").n_frames == duet.n_frames
 

@@ -32,7 +32,8 @@ def test_quitting_the_worker_between_dancers_keeps_the_first_file_only(qtbot, tm
     worker.yielded.connect(on_step, Qt.ConnectionType.DirectConnection)
     with qtbot.waitSignal(worker.finished, timeout=60_000):
         worker.start()
-    assert seen == ["solving dancer 1 of 2", "writing duet_dancer1.bvh", "solving dancer 2 of 2"]
+    assert seen == ["cleaning up the motion", "solving dancer 1 of 2", "writing duet_dancer1.bvh",
+                    "solving dancer 2 of 2"]
     assert (tmp_path / "duet_dancer1.bvh").is_file()
     assert read_bvh(tmp_path / "duet_dancer1.bvh").n_frames == duet.n_frames
     assert not (tmp_path / "duet_dancer2.bvh").exists()

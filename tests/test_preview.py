@@ -30,7 +30,7 @@ def demo():
 @pytest.fixture(scope="module")
 def demo_bvh(demo, tmp_path_factory):
     out = tmp_path_factory.mktemp("bvh")
-    return [r.path for r in convert_to_bvh_files(demo, out, name="demo")]
+    return [r.path for r in convert_to_bvh_files(demo, out, name="demo", clean=False)]
 
 
 @pytest.fixture
@@ -221,3 +221,21 @@ def test_the_table_gives_way_before_the_views(qtbot, pane):
     # Down to its minimum the table keeps three rows.
     row_px = pane.table.verticalHeader().defaultSectionSize()
     assert pane.table.height() >= pane.table.horizontalHeader().height() + 3 * row_px
+
+
+@pytest.mark.parametrize("bvh_cleaned", [False, True])
+def test_with_a_cleaned_motion_every_layer_is_drawn_in_the_raw_frame(qtbot, pane, demo, tmp_path,
+                                                                    bvh_cleaned):
+    # A stand-in cleanup that only raised the take by 1 m (as levelling a floor does).
+    lift = np.eye(4)
+    lift[1, 3] = 1.0
+    raised = dataclasses.replace(demo, positions_m=demo.positions_m + np.float32([0, 1, 0]))
+    source = raised if bvh_cleaned else demo  # a BVH made with cleanup is in the raised frame
+    paths = [r.path for r in convert_to_bvh_files(source, tmp_path, name="d", clean=False)]
+    pane.set_recorded(demo, paths)
+    cleaned = {b: raised.positions_m[:, b].astype(np.float64) for b in (0, 1)}
+    pane.set_cleaned(demo, cleaned, "raised 100 cm", frame_change=lift)
+    pane.show_recorded(120)
+    errors = pane.errors_m[np.isfinite(pane.errors_m)]
+    assert errors.size and np.mean(errors) < 0.03
+    assert "cleaned" in pane.raw_view.layer_names() and "raised 100 cm" in pane.status.text()

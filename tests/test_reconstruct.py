@@ -32,7 +32,8 @@ def motion(data_dir):
 
 @pytest.mark.parametrize("profile, units", [("motionbuilder", "cm"), ("kinect", "m")])
 def test_reconstruction_matches_the_raw_joints(motion, tmp_path, profile, units):
-    [converted] = convert_to_bvh_files(motion, tmp_path, name="p06", profile=profile, units=units)
+    [converted] = convert_to_bvh_files(motion, tmp_path, name="p06", profile=profile, units=units,
+                                         clean=False)
     bvh = read_bvh(converted.path)
     rec = BvhReconstruction.from_bvh(bvh, motion.joint_set)
     assert rec.units == units

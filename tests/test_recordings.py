@@ -143,7 +143,8 @@ def test_given_units_are_used_and_not_reported(data_dir):
 @pytest.mark.parametrize("profile", ["motionbuilder", "kinect"])
 def test_our_own_bvh_reads_back_at_the_take_s_positions(tmp_path, units, profile):
     take = open_take(DEMO_TAKE).motion
-    for converted in convert_to_bvh_files(take, tmp_path, name="duet", units=units, profile=profile):
+    for converted in convert_to_bvh_files(take, tmp_path, name="duet", units=units, profile=profile,
+                                           clean=False):
         motion, lines = opened(converted.path)
         assert motion.meta["bvh_units"] == units
         span = guess_bvh_units(read_bvh(converted.path)).span

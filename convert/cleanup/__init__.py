@@ -88,13 +88,17 @@ class StepReport:
     ``summary`` is one line for the CLI and the app ("3 swaps undone (2
     whole-body, 1 leg)"); ``figures`` the same as numbers, for tests and
     benchmarks; ``marks`` (frame index, what) pairs for the review timeline,
-    one per repair (a swap's first frame, a glitch's frames).
+    one per repair (a swap's first frame, a glitch's frames);
+    ``frame_change`` (4, 4), for a step that moves the whole take (levelling
+    the floor), the rigid change ``p_out = R p_in + t`` it applied, so that a
+    view can show raw and cleaned joints in one frame.
     """
 
     step: str
     summary: str
     figures: dict[str, float] = field(default_factory=dict)
     marks: tuple[tuple[int, str], ...] = ()
+    frame_change: np.ndarray | None = None
 
 
 Step = Callable[[Track], "tuple[Track, StepReport]"]
@@ -114,6 +118,16 @@ class CleanupReport:
     def marks(self) -> list[tuple[int, str]]:
         """Every repair's (frame index, what), in frame order."""
         return sorted((m for s in self.steps for m in s.marks), key=lambda m: m[0])
+
+    @property
+    def frame_change(self) -> np.ndarray:
+        """(4, 4) the rigid change of frame the steps applied to the whole take, composed
+        (the identity when none did): ``p_cleaned ~ R p_raw + t``."""
+        total = np.eye(4)
+        for s in self.steps:
+            if s.frame_change is not None:
+                total = s.frame_change @ total
+        return total
 
     def figure(self, step: str, name: str, default: float = 0.0) -> float:
         for s in self.steps:
@@ -168,6 +182,42 @@ def clean_track(track: Track, *, steps: tuple[Step, ...] | None = None) -> tuple
     return track, CleanupReport(tuple(reports))
 
 
+def clean_bodies(motion: Motion, bodies: list[int], *, max_gap_s: float | None = None
+                 ) -> list[tuple[Motion, CleanupReport]]:
+    """:func:`clean_body` for each of ``bodies`` with the default steps, on one floor:
+    the floor is found over all the dancers' smoothed feet and every dancer is
+    levelled to it, so that a duet's BVH files share their ground.  Returns
+    ``(cleaned one-slot motion, report)`` per body, in order."""
+    from convert.cleanup import floor
+
+    steps = default_steps(max_gap_s=max_gap_s)
+    at = next((i for i, step in enumerate(steps)
+               if getattr(step, "func", step) is floor.level_floor), None)
+    if at is None or len(bodies) < 2:
+        return [clean_body(motion, body, steps=steps) for body in bodies]
+    tracks, reports = [], []
+    for body in bodies:
+        track, report = clean_track(track_of(motion, body), steps=steps[:at])
+        tracks.append(track)
+        reports.append(report)
+    # One track of every dancer's frames after another, a second apart in time (speeds
+    # stay the dancers' own), for the floor under all of them.
+    starts = np.cumsum([0.0] + [t.times_s[-1] - t.times_s[0] + 1.0 for t in tracks[:-1]])
+    together = Track(joint_set=motion.joint_set,
+                     times_s=np.concatenate([t.times_s - t.times_s[0] + start
+                                             for t, start in zip(tracks, starts)]),
+                     positions_m=np.concatenate([t.positions_m for t in tracks]),
+                     states=np.concatenate([t.states for t in tracks]),
+                     floor_plane=tracks[0].floor_plane)
+    shared = floor.find_floor(together)
+    level = functools.partial(floor.level_floor, floor=shared) if shared is not None else steps[at]
+    done = []
+    for body, track, report in zip(bodies, tracks, reports):
+        track, rest = clean_track(track, steps=(level, *steps[at + 1:]))
+        done.append((_as_motion(motion, body, track), CleanupReport(report.steps + rest.steps)))
+    return done
+
+
 def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = None,
                max_gap_s: float | None = None) -> tuple[Motion, CleanupReport]:
     """Body slot ``body`` of ``motion`` cleaned, as a one-slot Motion on the same frames
@@ -182,6 +232,11 @@ def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = No
     if steps is None and max_gap_s is not None:
         steps = default_steps(max_gap_s=max_gap_s)
     track, report = clean_track(track_of(motion, body), steps=steps)
+    return _as_motion(motion, body, track), report
+
+
+def _as_motion(motion: Motion, body: int, track: Track) -> Motion:
+    """Body slot ``body`` of ``motion`` replaced by ``track``, as a one-slot Motion."""
     seen = track.seen
     positions = np.where(seen[..., None], track.positions_m, np.nan).astype(np.float32)
     states = np.where(seen, track.states, NOT_TRACKED).astype(np.int8)
@@ -194,10 +249,9 @@ def clean_body(motion: Motion, body: int, *, steps: tuple[Step, ...] | None = No
         floor_planes = np.tile(track.floor_plane, (motion.n_frames, 1)).astype(np.float32)
     # Hierarchical orientations are relative to a parent the cleanup may have swapped,
     # levelled or bent: they no longer describe the cleaned joints, so they go.
-    cleaned = dataclasses.replace(
+    return dataclasses.replace(
         motion, positions_m=positions[:, None], states=states[:, None], body_ids=body_ids[:, None],
         orientations_abs=orientations, orientations_hier=None, floor_planes=floor_planes)
-    return cleaned, report
 
 
 def corrections(motion: Motion, body: int, cleaned: Motion) -> dict:

@@ -411,14 +411,16 @@ def levelling(floor: Floor) -> tuple[np.ndarray, np.ndarray, float]:
     return quat_to_matrix(Q), Q, floor.offset_m
 
 
-def level_floor(track: Track) -> tuple[Track, StepReport]:
+def level_floor(track: Track, *, floor: Floor | None = None) -> tuple[Track, StepReport]:
     """``track`` turned and raised so that its floor is horizontal at Y = 0, and what moved.
 
+    ``floor`` is the floor to level to (the one found for all the take's dancers,
+    so that a duet stays on one floor); by default :func:`find_floor` of ``track``.
     Figures: ``tilt_deg`` (the tilt corrected) and ``height_moved_cm`` (how far the take
     rose; negative: lowered).  The cleaned track's ``floor_plane`` is (0, 1, 0, 0).
     Unchanged, and said, when no floor is found (see :func:`find_floor`).
     """
-    floor = find_floor(track)
+    floor = find_floor(track) if floor is None else floor
     if floor is None:
         return track, StepReport(STEP, f"floor {UNCHANGED}", {"tilt_deg": 0.0, "height_moved_cm": 0.0})
     R, Q, shift_m = levelling(floor)
@@ -439,4 +441,8 @@ def level_floor(track: Track) -> tuple[Track, StepReport]:
     note = f" ({floor.note})" if floor.note else ""
     summary = (f"floor {floor.source}{note}: tilt {tilt_deg:.1f}° levelled, "
                f"{'raised' if shift_m >= 0 else 'lowered'} {abs(shift_m) * 100:.1f} cm")
-    return cleaned, StepReport(STEP, summary, {"tilt_deg": tilt_deg, "height_moved_cm": shift_m * 100})
+    frame_change = np.eye(4)
+    frame_change[:3, :3] = R if tilt_deg > 0 else np.eye(3)
+    frame_change[:3, 3] = lift
+    return cleaned, StepReport(STEP, summary, {"tilt_deg": tilt_deg, "height_moved_cm": shift_m * 100},
+                               frame_change=frame_change)
