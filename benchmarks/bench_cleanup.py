@@ -184,6 +184,7 @@ class Errors:
     position_m: np.ndarray
     flips: int
     align_deg: float
+    bone_camera_deg: np.ndarray | None = None  # without the alignment, in the sensor's frame
 
     @property
     def bone_mean(self) -> float:
@@ -201,7 +202,16 @@ class Errors:
     def pooled(errors: list["Errors"]) -> "Errors":
         return Errors(np.concatenate([e.bone_deg for e in errors]),
                       np.concatenate([e.position_m for e in errors]),
-                      sum(e.flips for e in errors), float(np.mean([e.align_deg for e in errors])))
+                      sum(e.flips for e in errors), float(np.mean([e.align_deg for e in errors])),
+                      np.concatenate([e.bone_camera_deg for e in errors]))
+
+    @property
+    def bone_camera_mean(self) -> float:
+        return float(np.mean(self.bone_camera_deg))
+
+    @property
+    def bone_camera_p99(self) -> float:
+        return float(np.percentile(self.bone_camera_deg, 99))
 
 
 def measure(path: Path, truth_m: np.ndarray) -> Errors:
@@ -215,8 +225,12 @@ def measure(path: Path, truth_m: np.ndarray) -> Errors:
     bone = angles_deg(aligned[:, bones[:, 1]] - aligned[:, bones[:, 0]],
                       truth[:, bones[:, 1]] - truth[:, bones[:, 0]])
     align_deg = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+    # The same without the alignment: the BVH's bones against the truth in the sensor's own
+    # frame (where a levelled take differs by the tilt it corrected).
+    camera = angles_deg(p[:, bones[:, 1]] - p[:, bones[:, 0]],
+                        truth[:, bones[:, 1]] - truth[:, bones[:, 0]])
     return Errors(bone[np.isfinite(bone)].ravel(), np.linalg.norm(aligned - truth, axis=-1).ravel(),
-                  flips(bvh, truth), align_deg)
+                  flips(bvh, truth), align_deg, camera[np.isfinite(camera)].ravel())
 
 
 # --- the simulated takes -----------------------------------------------------------------------
@@ -289,7 +303,14 @@ def simulated(motions, profiles, seeds, steps, folder: Path, quick: bool) -> dic
     pooled.update({f"all / {p}": pairs for p, pairs in by_profile.items()})
     pooled["all / all"] = [pair for pairs in by_profile.values() for pair in pairs]
     for label, pairs in pooled.items():
-        print(row(label, Errors.pooled([o for o, _ in pairs]), Errors.pooled([c for _, c in pairs])))
+        off, clean = Errors.pooled([o for o, _ in pairs]), Errors.pooled([c for _, c in pairs])
+        print(row(label, off, clean))
+        if label == "all / all":
+            print(f"{'':<22} without the alignment, in the sensor's frame: bone mean "
+                  f"{off.bone_camera_mean:.1f} -> {clean.bone_camera_mean:.1f} "
+                  f"({ratio(clean.bone_camera_mean, off.bone_camera_mean):.0%}), p99 "
+                  f"{off.bone_camera_p99:.1f} -> {clean.bone_camera_p99:.1f} "
+                  f"({ratio(clean.bone_camera_p99, off.bone_camera_p99):.0%})")
     return pooled
 
 

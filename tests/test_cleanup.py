@@ -89,3 +89,23 @@ def test_clean_must_be_a_bool():
     with pytest.raises(ConvertError, match="clean must be on or off"):
         check_options(method="exact", profile="kinect", units="m", fps=30, rotation_order="ZXY",
                       clean="yes")
+
+
+def test_frames_cleanup_filled_keep_the_dancer_for_the_resampler(demo):
+    import dataclasses
+
+    from convert.pipeline import convert_body
+
+    # The sensor loses the dancer for 10 frames (slot empty, id 0): a 0.37 s drop-out.
+    positions, states, ids = demo.positions_m.copy(), demo.states.copy(), demo.body_ids.copy()
+    positions[100:110, 0] = np.nan
+    states[100:110, 0] = NOT_TRACKED
+    ids[100:110, 0] = 0
+    lost = dataclasses.replace(demo, positions_m=positions, states=states, body_ids=ids)
+    cleaned, _ = clean_body(lost, 0)
+    assert (cleaned.body_ids[100:110, 0] == demo.body_ids[99, 0]).all()
+    assert np.isfinite(cleaned.positions_m[100:110, 0]).all()
+    # So the resampler takes cleanup's bridge instead of holding a pose and jumping.
+    converted = convert_body(lost, 0, clean=True)
+    assert converted.report.held.sum() == 0 and converted.report.interpolated.sum() == 0
+    assert convert_body(lost, 0, clean=False).report.interpolated.sum() > 0

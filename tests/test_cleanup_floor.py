@@ -166,7 +166,7 @@ def test_real_recordings_are_levelled_with_their_feet_on_the_floor(data_dir, pat
     if report.summary == f"floor {fl.UNCHANGED}":
         assert cleaned is track
         return
-    assert report.summary.startswith(f"floor {fl.FITTED}: ")
+    assert report.summary.startswith(f"floor {fl.FITTED}")
     assert 0.0 <= report.figures["tilt_deg"] <= fl.MAX_TILT_DEG
     # The dancers stand 0.6-1.3 m below the sensor, and after levelling their planted feet on 0.
     assert 60.0 < report.figures["height_moved_cm"] < 130.0
@@ -185,3 +185,21 @@ def test_an_hour_is_levelled_in_time(world):
     print(f"\nlevel_floor on 1 hour (108,000 frames, 20 joints): {elapsed_s:.2f} s; {report.summary}")
     assert report.figures["tilt_deg"] == pytest.approx(6.0, abs=1e-6)
     np.testing.assert_allclose(cleaned.positions_m[::997], hour[::997], atol=1e-6)
+
+
+def test_a_tilt_the_feet_show_only_roughly_is_not_applied(data_dir):
+    # The UTKinect-like profile: breathing bones move the planted feet by centimetres, so
+    # a fitted pitch is uncertain by more than a degree; levelling by it would turn every
+    # bone of the take by the error.  Only the height is corrected, and the report says so.
+    from convert.cleanup import clean_track, glitches, smooth, swaps
+
+    take = kinect_sim.simulate("131_02", "utkinect", 0, data_dir=data_dir)
+    # As the floor step sees the take: after swaps, glitches and smoothing.
+    track, _ = clean_track(track_of(take.motion, 0),
+                           steps=(swaps.undo_swaps, glitches.remove_glitches, smooth.smooth_track))
+    floor = fl.find_floor(track)
+    assert floor.source == fl.FITTED and floor.tilt_deg == 0.0
+    assert "too roughly" in floor.note
+    cleaned, report = fl.level_floor(track)
+    assert report.figures["tilt_deg"] == 0.0 and "too roughly" in report.summary
+    np.testing.assert_allclose(report.frame_change[:3, :3], np.eye(3))

@@ -409,3 +409,52 @@ def test_jitter_rms_is_the_issues_measure():
     assert sm.jitter_rms_m(p, seen) == pytest.approx(np.sqrt((25 + 100 + 25) / 3) / 1000)
     seen[3] = False
     assert sm.jitter_rms_m(p, seen) == pytest.approx(0.005)
+
+
+def _spinning_track(frames=60, spin_deg_s=360.0, drop=slice(20, 36)):
+    """The demo's first pose spinning about the vertical through its hips, 30 fps, with the
+    whole skeleton lost in ``drop``; the truth and the track."""
+    from kinect.recordings import open_recording
+    from resources import DEMO_TAKE
+
+    demo = open_recording(DEMO_TAKE)
+    pose = demo.positions_m[0, 0].astype(np.float64)
+    centre = pose[0].copy()
+    times = np.arange(frames) / 30.0
+    angle = np.radians(spin_deg_s) * times
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    rel = pose - centre
+    truth = np.empty((frames,) + pose.shape)
+    truth[..., 0] = rel[:, 0] * c + rel[:, 2] * s + centre[0]
+    truth[..., 1] = rel[:, 1] + 0 * c
+    truth[..., 2] = rel[:, 2] * c - rel[:, 0] * s + centre[2]
+    positions = truth.copy()
+    states = np.full(truth.shape[:2], TRACKED, dtype=np.int8)
+    positions[drop] = np.nan
+    states[drop] = NOT_TRACKED
+    return truth, Track(demo.joint_set, times, positions, states)
+
+
+def _yaw_deg(p, js):
+    left, right = js.index("HipLeft"), js.index("HipRight")
+    across = p[:, left] - p[:, right]
+    return np.degrees(np.unwrap(np.arctan2(across[:, 0], across[:, 2])))
+
+
+def test_a_drop_out_in_a_spin_is_bridged_turning_on_the_way_it_went():
+    # 16 frames lost (0.53 s) while spinning at 360 deg/s: the body turns 190 degrees
+    # unseen, more than half a turn; the shorter way round would turn it back.
+    truth, track = _spinning_track()
+    cleaned, report = sm.smooth_track(track)
+    assert report.figures["dropouts_bridged"] == 1 and "bridged by turning" in report.summary
+    assert report.figures["long_gaps"] == 0
+    yaw, true_yaw = _yaw_deg(cleaned.positions_m, track.joint_set), _yaw_deg(truth, track.joint_set)
+    assert np.max(np.abs(yaw - true_yaw)) < 10.0
+    assert np.isfinite(cleaned.positions_m).all()
+
+
+def test_a_drop_out_longer_than_a_second_is_left_missing():
+    truth, track = _spinning_track(frames=90, drop=slice(20, 55))
+    cleaned, report = sm.smooth_track(track)
+    assert report.figures["dropouts_bridged"] == 0 and report.figures["long_gaps"] == 1
+    assert np.isnan(cleaned.positions_m[30]).all()

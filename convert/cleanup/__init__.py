@@ -240,7 +240,7 @@ def _as_motion(motion: Motion, body: int, track: Track) -> Motion:
     seen = track.seen
     positions = np.where(seen[..., None], track.positions_m, np.nan).astype(np.float32)
     states = np.where(seen, track.states, NOT_TRACKED).astype(np.int8)
-    body_ids = np.where(seen.any(axis=1), motion.body_ids[:, body], 0).astype(motion.body_ids.dtype)
+    body_ids = _held_ids(motion.body_ids[:, body], seen.any(axis=1))
     orientations = None
     if motion.orientations_abs is not None and track.orientations_abs is not None:
         orientations = track.orientations_abs[:, None].astype(np.float32)
@@ -268,3 +268,17 @@ def corrections(motion: Motion, body: int, cleaned: Motion) -> dict:
     return {"samples": int(moved_mm.size), "mean_mm": float(moved_mm.mean()),
             "p99_mm": float(np.percentile(moved_mm, 99)), "max_mm": float(moved_mm.max()),
             "moved_over_1cm": float(np.mean(moved_mm > 10.0))}
+
+
+def _held_ids(ids: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """(F,) the slot's body id where cleanup left the dancer ``present``, else 0; a
+    frame cleanup filled where the sensor had lost the body (id 0) takes the id of the
+    dancer seen last (else next): the resampler counts a frame by its id."""
+    ids = np.asarray(ids)
+    known = np.flatnonzero(ids != 0)
+    out = np.zeros_like(ids)
+    if len(known) == 0:
+        return out
+    nearest = known[np.clip(np.searchsorted(known, np.arange(len(ids)), side="right") - 1, 0, None)]
+    out[present] = ids[nearest[present]]
+    return out

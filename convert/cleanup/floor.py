@@ -23,8 +23,10 @@ Where the floor comes from (:func:`find_floor`), in order:
    through the stands, with a height of its own for each foot: a slope along
    the camera's Z (pitch) or X (roll) is only fitted where one foot alone
    covers :data:`MIN_SPREAD_M` of that direction and the stands show the
-   slope beyond :data:`SLOPE_SIGNIFICANCE` standard errors; otherwise that
-   direction stays level.  It is refitted once with the heights above the
+   slope beyond :data:`SLOPE_SIGNIFICANCE` standard errors and to within
+   :data:`MAX_SLOPE_SE` (one degree); otherwise that direction stays level
+   (and the report says when a rough tilt was left: a wrong levelling turns
+   every bone of the take, which is worse than an unlevelled one).  It is refitted once with the heights above the
    first plane, and a fitted tilt under :data:`FIT_TILT_RESOLUTION_DEG` is
    taken as level.
 3. Stands worth less than :data:`MIN_FLOOR_S`: the take is left unchanged,
@@ -99,6 +101,9 @@ MIN_SIGMA_M = 0.002
 # standard errors, with at least this many stands more than the fit's unknowns.
 MIN_SPREAD_M = 0.5
 SLOPE_SIGNIFICANCE = 2.0
+# ... and known to within this (a standard error of 1 degree of tilt): a tilt the feet
+# show only roughly is not applied, since a wrong levelling turns every bone of the take.
+MAX_SLOPE_SE = float(np.tan(np.radians(1.0)))
 MIN_SLOPE_DOF = 6
 # Half a second of planted foot: less says nothing about a floor.
 MIN_FLOOR_S = 0.5
@@ -291,9 +296,11 @@ def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
     return float(values[order][np.searchsorted(cumulative, cumulative[-1] / 2)])
 
 
-def _fit_plane(stands: _Stands) -> tuple[np.ndarray, float] | None:
-    """A trimmed weighted least-squares floor through ``stands``: (unit normal, offset), or
-    None when they are worth less than :data:`MIN_FLOOR_S` (see the module docstring)."""
+def _fit_plane(stands: _Stands) -> tuple[np.ndarray, float, bool] | None:
+    """A trimmed weighted least-squares floor through ``stands``: (unit normal, offset,
+    whether a slope the feet showed was left out as too imprecise), or None when they
+    are worth less than :data:`MIN_FLOOR_S` (see the module docstring)."""
+    imprecise = False
     if stands.worth_s < MIN_FLOOR_S:
         return None
     p, leg, w = stands.positions_m, stands.leg, stands.weight
@@ -321,7 +328,10 @@ def _fit_plane(stands: _Stands) -> tuple[np.ndarray, float] | None:
             relative = w * keep / np.mean(w[keep])
             variance = np.sum(relative * residual ** 2) / dof
             se = np.sqrt(np.diag(np.linalg.pinv((design * relative[:, None]).T @ design)) * variance)
-            shown = np.abs(coef[len(legs):]) > SLOPE_SIGNIFICANCE * se[len(legs):]
+            significant = np.abs(coef[len(legs):]) > SLOPE_SIGNIFICANCE * se[len(legs):]
+            precise = se[len(legs):] <= MAX_SLOPE_SE
+            imprecise |= bool(np.any(significant & ~precise))
+            shown = significant & precise
             slopes[np.flatnonzero(slopes)[~shown]] = False
         middle = np.median(residual[keep])
         sigma = max(1.4826 * np.median(np.abs(residual[keep] - middle)), MIN_SIGMA_M)
@@ -337,7 +347,7 @@ def _fit_plane(stands: _Stands) -> tuple[np.ndarray, float] | None:
     # floor through the stands' median height (one floor for both feet).
     raw = np.array([-slope_xz[0], 1.0, -slope_xz[1]])
     normal = raw / np.linalg.norm(raw)
-    return normal, -_weighted_median(p[keep] @ normal, w[keep])
+    return normal, -_weighted_median(p[keep] @ normal, w[keep]), imprecise
 
 
 def fit_floor(track: Track, feet: Feet | None = None) -> Floor | None:
@@ -356,14 +366,16 @@ def fit_floor(track: Track, feet: Feet | None = None) -> Floor | None:
     refit = _fit_plane(again)
     if refit is not None:
         stands, fit = again, refit
-    normal, offset = fit
+    normal, offset, imprecise = fit
     tilt_deg = np.degrees(np.arccos(np.clip(normal[1], -1.0, 1.0)))
     if tilt_deg > MAX_TILT_DEG or tilt_deg < FIT_TILT_RESOLUTION_DEG:
         # Beyond what a Kinect stands at, the feet misled the fit; below the fit's
         # resolution the floor is taken as level.  Either way only the height is kept.
         normal = np.array([0.0, 1.0, 0.0])
         offset = -_weighted_median(stands.positions_m[:, 1], stands.weight)
-    return Floor(normal, float(offset), FITTED)
+    note = "the feet show a tilt too roughly to level it: height only" if imprecise and (
+        normal[1] == 1.0) else ""
+    return Floor(normal, float(offset), FITTED, note=note)
 
 
 def _sensor_floor(track: Track, feet: Feet) -> tuple[Floor | None, str]:

@@ -144,6 +144,13 @@ PENALTY_ORDER = 3
 CURVATURE_RELATIVE_S2 = 1.0e-4
 # Filled stretches at least this long (frames) get a mark on the review timeline.
 FILL_MARK_MIN_FRAMES = 5
+# A drop-out of the whole skeleton this long (seconds between the frames either side) or
+# shorter is bridged by turning the bones (:func:`_turn_through_dropouts`), even past
+# MAX_FILL_GAP_S: held and then let go, a dancer in a spin jumps round; a steady turn is
+# nearer the truth for up to about a second (a half turn at a brisk spin).
+MAX_DROPOUT_BRIDGE_S = 1.0
+# Frames either side of a drop-out over which the body's turning rate is read (0.1 s).
+TURN_RATE_FRAMES = 3
 # A bone shorter than this (metres) has no direction to rescale along.
 MIN_BONE_M = 1.0e-4
 
@@ -197,12 +204,20 @@ def smooth_track(track: Track, *, max_gap_s: float = MAX_FILL_GAP_S,
                                                  variance / jerk_density_m2_s5))
         out[~inside] = np.nan
         smoothed[:, j] = out
+    bridged = _turn_through_dropouts(smoothed, seen, track.times_s, track.joint_set)
+    if bridged:
+        # Bridged frames count as filled; the long gaps are what is still left.
+        for start, stop in bridged:
+            filled[start:stop] = True
+        stretch = np.stack([_stretches(track.times_s, seen[:, j] | filled[:, j], max_gap_s)
+                            for j in range(joints)], axis=1)
     _keep_bone_lengths(smoothed, states, filled, track.joint_set)
 
     new_states = np.where(filled, INFERRED, states).astype(np.int8)
     cleaned = track.replace(positions_m=smoothed, states=new_states)
     before_mm, after_mm = (1000.0 * j for j in _jitters_rms_m(seen, raw, smoothed))
-    return cleaned, _report(track, seen, filled, stretch, states, noise_m, before_mm, after_mm)
+    return cleaned, _report(track, seen, filled, stretch, states, noise_m, before_mm, after_mm,
+                            bridged)
 
 
 def jitter_rms_m(positions_m: np.ndarray, seen: np.ndarray) -> float:
@@ -381,6 +396,103 @@ def _smooth_joint(y: np.ndarray, w: np.ndarray, stretch: np.ndarray, penalty: _P
     return out
 
 
+def _turn_through_dropouts(positions: np.ndarray, seen: np.ndarray, times_s: np.ndarray,
+                           joint_set) -> list[tuple[int, int]]:
+    """Bridge each whole-skeleton drop-out of up to :data:`MAX_DROPOUT_BRIDGE_S` by
+    turning the bones, in place; returns the (start, stop) frames bridged.
+
+    Joint by joint, a smooth curve through a drop-out (no joint seen) cuts the
+    corner of a turning body, and a gap too long to fill is held and then
+    jumps: in a spin the solved rotations flip either way.  Instead the root
+    moves in a straight line from its place before the drop-out to its place
+    after; the body turns about the vertical (camera Y) at a steady rate, by
+    the turn between its facing before and after that agrees best with how
+    fast it was turning on either side (a spin of more than half a turn goes
+    on the way it was going, not back the shorter way); and every bone turns
+    at a steady rate from its direction before to its direction after, less
+    that turn (spherical interpolation), its length going from one to the
+    other, placed root to leaves.  Needs the skeleton seen whole on both sides.
+    """
+    order = joint_set.topological_order()
+    root = order[0]
+    pairs = _hip_and_shoulder_pairs(joint_set)
+    whole = np.isfinite(positions).all(axis=(1, 2))
+    bridged = []
+    for start, stop in _runs(~seen.any(axis=1)):
+        before, after = start - 1, stop
+        if (before < 0 or after >= len(positions) or not (whole[before] and whole[after])
+                or times_s[after] - times_s[before] > MAX_DROPOUT_BRIDGE_S):
+            continue  # at an end of the take, or too long to know what happened: left
+        u = ((times_s[start:stop] - times_s[before]) / (times_s[after] - times_s[before]))[:, None]
+        turn = _turn_across(positions, whole, times_s, pairs, before, after)
+        positions[start:stop, root] = (1 - u) * positions[before, root] + u * positions[after, root]
+        for joint in order[1:]:
+            parent = joint_set.parents[joint]
+            a = positions[before, joint] - positions[before, parent]
+            b = _yawed(positions[after, joint] - positions[after, parent], -turn)
+            len_a, len_b = np.linalg.norm(a), np.linalg.norm(b)
+            if not (len_a > MIN_BONE_M and len_b > MIN_BONE_M):
+                positions[start:stop, joint] = positions[start:stop, parent] + _yawed(
+                    (1 - u) * a + u * b, u[:, 0] * turn)
+                continue
+            a, b = a / len_a, b / len_b
+            angle = float(np.arccos(np.clip(a @ b, -1.0, 1.0)))
+            if angle < 1e-6:
+                direction = np.broadcast_to(a, (stop - start, 3))
+            else:
+                direction = (np.sin((1 - u) * angle) * a + np.sin(u * angle) * b) / np.sin(angle)
+            length = (1 - u) * len_a + u * len_b
+            positions[start:stop, joint] = positions[start:stop, parent] + _yawed(
+                direction * length, u[:, 0] * turn)
+        bridged.append((start, stop))
+    return bridged
+
+
+def _hip_and_shoulder_pairs(joint_set) -> list[tuple[int, int]]:
+    """The left/right pairs whose parent is on the midline (hips, shoulders)."""
+    mirror = joint_set.mirror
+    return [(j, int(mirror[j])) for j in range(len(joint_set))
+            if mirror[j] > j and joint_set.parents[j] >= 0
+            and mirror[joint_set.parents[j]] == joint_set.parents[j]]
+
+
+def _yaw(positions: np.ndarray, pairs, frame: int) -> float:
+    """The body's heading about the vertical at ``frame`` (radians), from its hip and
+    shoulder lines."""
+    across = sum(positions[frame, a] - positions[frame, b] for a, b in pairs)
+    return float(np.arctan2(across[0], across[2]))
+
+
+def _turn_across(positions: np.ndarray, whole: np.ndarray, times_s: np.ndarray, pairs,
+                 before: int, after: int) -> float:
+    """The turn about the vertical (radians) from frame ``before`` to ``after``: the one of
+    the three candidates (the shorter way, or a full turn more either way) nearest what
+    the turning rates just before and just after predict."""
+    if not pairs:
+        return 0.0
+    shorter = float(np.angle(np.exp(1j * (_yaw(positions, pairs, after)
+                                          - _yaw(positions, pairs, before)))))
+    rates = []
+    for a, b in ((before - TURN_RATE_FRAMES, before), (after, after + TURN_RATE_FRAMES)):
+        if 0 <= a and b < len(positions) and whole[a] and whole[b] and times_s[b] > times_s[a]:
+            step = np.angle(np.exp(1j * (_yaw(positions, pairs, b) - _yaw(positions, pairs, a))))
+            rates.append(float(step) / (times_s[b] - times_s[a]))
+    if not rates:
+        return shorter
+    expected = float(np.mean(rates)) * (times_s[after] - times_s[before])
+    candidates = np.array([shorter - 2 * np.pi, shorter, shorter + 2 * np.pi])
+    return float(candidates[np.argmin(np.abs(candidates - expected))])
+
+
+def _yawed(v: np.ndarray, angle) -> np.ndarray:
+    """``v`` (..., 3) turned about the vertical by ``angle`` (radians; scalar or (...,))."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.array(v, dtype=np.float64, copy=True)
+    out[..., 0] = v[..., 0] * c + v[..., 2] * s
+    out[..., 2] = v[..., 2] * c - v[..., 0] * s
+    return out
+
+
 def _keep_bone_lengths(positions: np.ndarray, states: np.ndarray, filled: np.ndarray,
                        joint_set) -> None:
     """Give each guessed (filled or inferred) joint its bones' median tracked lengths, in place.
@@ -487,7 +599,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def _report(track: Track, seen: np.ndarray, filled: np.ndarray, stretch: np.ndarray,
             states: np.ndarray, noise_m: np.ndarray, before_mm: float,
-            after_mm: float) -> StepReport:
+            after_mm: float, bridged: list[tuple[int, int]]) -> StepReport:
     frames, joints = seen.shape
     samples = int(filled.sum())
     # Each joint's filled runs; time where some joint is filled for long enough gets a mark.
@@ -513,6 +625,11 @@ def _report(track: Track, seen: np.ndarray, filled: np.ndarray, stretch: np.ndar
     parts = []
     if samples:
         parts.append(f"{stretches} gaps filled ({samples} joint-samples, {percent:.1f} %)")
+    if bridged:
+        bridged_s = float(sum(track.times_s[stop] - track.times_s[start - 1]
+                              for start, stop in bridged))
+        parts.append(f"{len(bridged)} drop-out{'s' if len(bridged) != 1 else ''} of the whole "
+                     f"skeleton bridged by turning ({bridged_s:.1f} s)")
     if long_gaps:
         parts.append(f"{len(long_gaps)} long gap{'s' if len(long_gaps) != 1 else ''} left "
                      f"({long_gap_s:.1f} s)")
@@ -523,6 +640,7 @@ def _report(track: Track, seen: np.ndarray, filled: np.ndarray, stretch: np.ndar
         figures={"filled_samples": float(samples), "filled_percent": percent,
                  "filled_stretches": float(stretches), "long_gaps": float(len(long_gaps)),
                  "long_gap_s": long_gap_s,
+                 "dropouts_bridged": float(len(bridged)),
                  "inferred_samples": float(np.count_nonzero(states == INFERRED)),
                  "noise_mm": 1000.0 * float(np.median(noise_m)),
                  "jitter_before_mm": before_mm, "jitter_after_mm": after_mm},
