@@ -280,7 +280,7 @@ class PreviewPane(QtWidgets.QWidget):
             self._show_error("; ".join(problems))
 
     def set_cleaned(self, motion: Motion, cleaned_m: dict[int, np.ndarray] | None,
-                    summary: str = "", frame_change: np.ndarray | None = None) -> None:
+                    frame_change: np.ndarray | None = None) -> None:
         """The cleaned motion of the recording under review: ``cleaned_m`` maps a body
         slot to its cleaned positions (frames, joints, 3), on ``motion``'s frames
         (None: none), in the cleaned frame, which ``frame_change`` (4, 4) took the raw
@@ -289,8 +289,7 @@ class PreviewPane(QtWidgets.QWidget):
         errors are measured against it, as the BVH was made from it.  A BVH made
         from the cleaned motion is in the cleaned frame too, one made without
         cleanup in the raw frame: each file is placed in the one it fits.
-        ``summary`` says what cleanup repaired.  Ignored if ``motion`` is no longer
-        the one shown."""
+        Ignored if ``motion`` is no longer the one shown."""
         if motion is not self._motion:
             return
         change = np.eye(4) if frame_change is None else np.asarray(frame_change, dtype=np.float64)
@@ -305,9 +304,9 @@ class PreviewPane(QtWidgets.QWidget):
             cleaned = (cleaned_m or {}).get(body)
             if cleaned is not None and _fits_better(rec, motion, cleaned, self._cleaned[body]):
                 self._recorded_to_raw[body] = to_raw
-        if summary:
-            self.status.setText(f"{self.status.text()}; errors against the cleaned motion "
-                                f"(cleanup: {summary})")
+        if self._recorded and self._cleaned:
+            # What cleanup repaired is said under the review's banner; here, what is measured.
+            self.status.setText(f"{self.status.text()}; errors against the cleaned motion")
         self.show_recorded(self._recorded_index)
 
     def show_recorded(self, frame_index: int) -> None:

@@ -430,7 +430,7 @@ class MainWindow(QtWidgets.QMainWindow):
         marks = sorted(m for _, report in results.values() for m in report.marks)
         reports = [report for _, report in results.values()]
         self.preview.set_cleaned(motion, {body: positions for body, (positions, _) in results.items()},
-                                 summary, frame_change=reports[0].frame_change if reports else None)
+                                 frame_change=reports[0].frame_change if reports else None)
         self.review.set_marks(marks, summary)
 
     def _review_cleanup_failed(self, exc: Exception) -> None:

@@ -234,8 +234,9 @@ def test_with_a_cleaned_motion_every_layer_is_drawn_in_the_raw_frame(qtbot, pane
     paths = [r.path for r in convert_to_bvh_files(source, tmp_path, name="d", clean=False)]
     pane.set_recorded(demo, paths)
     cleaned = {b: raised.positions_m[:, b].astype(np.float64) for b in (0, 1)}
-    pane.set_cleaned(demo, cleaned, "raised 100 cm", frame_change=lift)
+    pane.set_cleaned(demo, cleaned, frame_change=lift)
     pane.show_recorded(120)
     errors = pane.errors_m[np.isfinite(pane.errors_m)]
     assert errors.size and np.mean(errors) < 0.03
-    assert "cleaned" in pane.raw_view.layer_names() and "raised 100 cm" in pane.status.text()
+    assert "cleaned" in pane.raw_view.layer_names()
+    assert pane.status.text().endswith("errors against the cleaned motion")
