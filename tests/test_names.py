@@ -105,5 +105,6 @@ def test_safe_name_any_text(tmp_path_factory, text, max_bytes):
     assert name not in (".", "..") and name == name.strip(". ")
     assert len(name.encode("utf-8")) <= max_bytes
     assert unicodedata.is_normalized("NFC", name)
-    assert name.split(".")[0].rstrip(" ").upper() not in ("CON", "PRN", "AUX", "NUL", "COM1", "LPT1")
+    reserved = ("CON", "PRN", "AUX", "NUL", "COM1", "LPT1")
+    assert name.split(".")[0].rstrip(" ").upper() not in reserved
     assert Path(folder, name).resolve().parent == folder.resolve()
