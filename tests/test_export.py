@@ -294,3 +294,27 @@ def test_cli_export_usage_errors(tmp_path, takes, monkeypatch, capsys):
     assert _main(["export", "nothing:matches", "--library", str(takes[0].parent), "--to",
                   str(tmp_path / "o")], monkeypatch) == 2
     assert "no take in the library" in capsys.readouterr().err
+
+
+def test_a_conversion_cancelled_between_dancers_keeps_the_first(tmp_path, takes, monkeypatch):
+    """In the worker: cancel once dancer 1's file is whole; dancer 2 is never written, and
+    dancer 1 is reported written (so a rerun finds it done)."""
+    from kinect.library import export
+
+    plan = plan_export(takes[1:], tmp_path / "out", formats=["bvh"])
+    job = plan.jobs[0]
+    first, second = (f.path for f in job.files)
+
+    class FirstFileWritten:
+        def is_set(self) -> bool:
+            return first.exists()
+
+    monkeypatch.setattr(export, "_cancel_event", FirstFileWritten())
+    (tmp_path / "out").mkdir()
+    outcome = export._run_task(export._Task(
+        take=str(job.take), format="bvh", stem=job.stem, folder=str(tmp_path / "out"),
+        paths=(str(first), str(second)), overwrite=False, clean=False,
+        bvh_options=dict(plan.bvh_options), recorded_sha256=None, software="dancecap"))
+    assert outcome.cancelled and outcome.error is None
+    assert outcome.written == [(str(first), _digest(first), first.stat().st_size)]
+    assert not second.exists()
