@@ -124,6 +124,10 @@ def test_a_file_not_ours_and_other_settings_are_conflicts(tmp_path, takes):
     with pytest.raises(OutputExists):
         run_export(plan, workers=1)
     assert (out / "Jota de Calanda take 3.ktake").read_text() == "someone else's"
+    # "Skip those": the rest is exported, the file in the way kept.
+    both = plan_export(takes[:1], out, formats=["raw", "csv"]).without_conflicts()
+    assert [p.name for p in run_export(both, workers=1).written] == ["Jota de Calanda take 3.csv"]
+    assert (out / "Jota de Calanda take 3.ktake").read_text() == "someone else's"
     run_export(plan_export(takes[:1], out, formats=["bvh"], clean=False), workers=1)
     again = plan_export(takes[:1], out, formats=["bvh"], clean=True)
     assert [f.reason for f in again.files] == ["was exported with other settings"]

@@ -42,7 +42,7 @@ import re
 import signal
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path, PurePosixPath
 from typing import Callable, Iterable
 
@@ -141,6 +141,10 @@ class ExportPlan:
 
     def count(self, status: str) -> int:
         return sum(f.status == status for f in self.files)
+
+    def without_conflicts(self) -> "ExportPlan":
+        """This plan less every job with a file in the way ("skip those, export the rest")."""
+        return replace(self, jobs=[job for job in self.jobs if job.status != CONFLICT])
 
 
 @dataclass
