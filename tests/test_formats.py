@@ -304,3 +304,13 @@ def test_csv_text_is_utf8_without_bom(tmp_path):
     text = (tmp_path / "t.csv").read_bytes()
     assert not text.startswith(b"\xef\xbb\xbf")
     assert "Mañeca" in io.TextIOWrapper(io.BytesIO(text), encoding="utf-8").read()
+
+
+def test_c3d_of_a_clock_that_jumps_is_refused(tmp_path):
+    motion = _three_slot_motion()
+    times = motion.times_s.copy()
+    times[-1] = times[0] + 86_400.0  # a day later: 2.6 million empty frames
+    motion = Motion(motion.joint_set, motion.positions_m, motion.states, times, motion.body_ids)
+    with pytest.raises(KinectError, match="mostly empty frames; not written"):
+        write_c3d(motion, tmp_path / "t.c3d")
+    assert list(tmp_path.iterdir()) == []

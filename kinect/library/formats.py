@@ -28,7 +28,8 @@ POINT:UNITS ``mm``; POINT:RATE the take's nominal frame rate, each recorded
 frame placed on the frame nearest its time from the first (a C3D has one
 rate and no timestamps: nothing is interpolated, a dropped frame stays a
 missing frame, and a frame sharing its slot with a nearer one is left out,
-and said); a missing joint has residual -1 (NaN in ezc3d, zeros in the
+and said; a clock that jumps by more than :data:`MAX_C3D_GAP_S` of empty
+frames is refused); a missing joint has residual -1 (NaN in ezc3d, zeros in the
 ``c3d`` package), a present one residual 0 (Kinect measures no residual;
 tracked and inferred are told apart in the CSV only).  DANCECAP:FIRST_TIME_S
 is the take's time of C3D frame 1.
@@ -64,6 +65,8 @@ C3D_MM_PER_M = 1000.0
 # A position this far from the sensor (metres) is damage, not a dancer: it is
 # written as missing (and said) rather than as a number with a dozen digits.
 MAX_POSITION_M = 1e6
+# Longest stretch of empty frames a C3D may get for pauses in a take's clock.
+MAX_C3D_GAP_S = 600.0
 # Frames of CSV built at once: about 15 MB of text buffer for two dancers.
 _CSV_CHUNK_FRAMES = 2048
 _COPY_CHUNK = 1 << 20
@@ -248,8 +251,16 @@ def write_c3d(motion: Motion, path: str | os.PathLike, *, overwrite: bool = Fals
     if not overwrite and path.exists():
         raise OutputExists("already exists", path=path)
     rate_hz = float(motion.fps_nominal)
+    if not np.isfinite(motion.times_s).all():
+        raise KinectError("frame times that are not numbers: no C3D frame rate fits them",
+                          path=motion.meta.get("source"))
     slot, kept = c3d_frames(motion.times_s, rate_hz)
     n_frames = int(slot.max()) + 1 if slot.size else 0
+    if n_frames > 2 * motion.n_frames + MAX_C3D_GAP_S * rate_hz:
+        # Frames are placed by time: a take whose clock jumps would be a C3D of empty frames.
+        raise KinectError(f"{motion.n_frames} frames over {n_frames / rate_hz:.0f} s of frame "
+                          f"times would be a C3D of {n_frames} mostly empty frames; not written",
+                          path=motion.meta.get("source"))
     names = motion.joint_set.names
     n_d, n_j = len(bodies), len(names)
     # ezc3d takes (4, points, frames) float64: x, y, z, 1.
