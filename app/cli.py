@@ -116,11 +116,13 @@ def _jsonable(value) -> bool:
 def _print_info(path: Path, s: dict) -> None:
     from app.text import body_label
 
+    from app.cli_library import printable
+
     out = sys.stdout
     meta = s["meta"]
 
     def line(label: str, text) -> None:
-        print(f"{label + ':':<14}{text}", file=out)
+        print(printable(f"{label + ':':<14}{text}"), file=out)
 
     line("file", path)
     line("format", f"{s['format']} ({FORMATS.get(s['format'], '')})")
@@ -138,25 +140,48 @@ def _print_info(path: Path, s: dict) -> None:
     if meta.get("duplicate_frames"):
         line("duplicates", f"{meta['duplicate_frames']} frames repeat the frame index of the "
                            "line before (kept as extra frames at the same time)")
-    for key in ("title", "dancer", "dance", "sensor", "start_time", "notes"):
-        if meta.get(key):
-            line(key.replace("_", " "), meta[key])
-    names = meta.get("body_names")
-    if isinstance(names, list) and any(isinstance(n, str) and n.strip() for n in names):
-        line("body names", ", ".join(body_label(slot, names) for slot in range(len(names))))
-    # What a replayed recording said about itself, apart from the take's own facts.
-    origin = meta.get("recorded_from")
-    if isinstance(origin, dict):
-        described = origin.get("title") or origin.get("source")
-        if described:
-            line("source", described)
-        credits = origin.get("credits") or origin.get("notes")
-        if credits:
-            line("credits", credits)
+    library = s.get("library")
+    if library is not None:
+        _print_library(line, library)
+    else:
+        for key in ("title", "dancer", "dance", "sensor", "start_time", "notes"):
+            if meta.get(key):
+                line(key.replace("_", " "), meta[key])
+        names = meta.get("body_names")
+        if isinstance(names, list) and any(isinstance(n, str) and n.strip() for n in names):
+            line("body names", ", ".join(body_label(slot, names) for slot in range(len(names))))
     width = max(len(n) for n in s["joint_states"]) + 2
     print(f"\n{'joint':<{width}}{'tracked':>9}{'inferred':>10}{'missing':>9}", file=out)
     for name, f in s["joint_states"].items():
         print(f"{name:<{width}}{f['tracked']:>9.1%}{f['inferred']:>10.1%}{f['missing']:>9.1%}", file=out)
+
+
+def _print_library(line, library: dict) -> None:
+    """A take's archive metadata (its header's, with the journal's edits)."""
+    from app.cli_library import describe_dancers
+
+    md = library["metadata"]
+    if md["title"]:
+        line("title", md["title"] + (f", take {md['take_number']}" if md["take_number"] else ""))
+    if md["dancers"]:
+        line("dancers", describe_dancers(md))
+    dance = md["dance"]
+    if any(dance.values()):
+        line("dance", "; ".join(v for v in (dance["name"], dance["tradition"], dance["region"]) if v))
+    for key in ("place", "recorded_at", "recorded_by", "notes", "rights", "licence", "consent"):
+        if md[key]:
+            line(key.replace("_", " "), md[key])
+    if md["tags"]:
+        line("tags", ", ".join(md["tags"]))
+    # What an imported recording said about itself, apart from the take's own facts.
+    for key in ("source", "credits"):
+        if md[key]:
+            line(key, md[key])
+    edits = library["edits"]
+    if edits:
+        last = edits[-1]
+        line("edits", f"{len(edits)} since it was recorded, the last by {last['by']} at "
+                      f"{last['at']} (dancecap library history shows them)")
 
 
 def cmd_info(args) -> int:
@@ -166,9 +191,16 @@ def cmd_info(args) -> int:
     summary = summarize(motion, fmt)
     if summary["format"] == "ktake":
         from kinect.take import open_take
+        from kinect.library import take_metadata
+        from kinect.library.journal import read as read_journal
+
         with open_take(path) as take:
             take.verify()
             summary["dropped_bytes"] = take.dropped_bytes
+        md, problems = take_metadata(path, motion.meta)
+        for problem in problems:
+            _warn(problem)
+        summary["library"] = {"metadata": md, "edits": read_journal(path).edits}
     if args.json:
         print(json.dumps(summary))
     else:
@@ -178,15 +210,22 @@ def cmd_info(args) -> int:
 
 # -- record -------------------------------------------------------------------------------------
 
-_TAKE_DETAILS = ("title", "dancer", "dance", "notes")
+_TAKE_DETAILS = ("title", "dancer", "dance", "notes", "place", "recorded_by")
 
 
 def cmd_record(args) -> int:
+    from kinect.library import Library
+    from kinect.library.journal import current_user
     from kinect.recorder import Recorder
     from kinect.replay import ReplaySource
 
     out = Path(args.output)
     meta = {key: getattr(args, key) for key in _TAKE_DETAILS if getattr(args, key)}
+    meta.setdefault("recorded_by", current_user())
+    if args.title and out.parent.is_dir():
+        # "take 4" after the folder's "take 3" of the same title.
+        with Library(out.parent, report=_warn) as library:
+            meta["take_number"] = library.next_take_number(args.title)
     if args.source == "device":
         from kinect.nite import open_device_source
         source_path = "Kinect"
@@ -227,6 +266,8 @@ def cmd_record(args) -> int:
     if recorder.dropped:
         _warn(f"{out}: {recorder.dropped} frames from the sensor were dropped: the disk fell "
               "more than a minute behind")
+    for warning in recorder.warnings:
+        _warn(warning)
     if recorder.error is not None:
         raise recorder.error
     if status.state.name == "FAILED":
@@ -374,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dancer", help="who dances (names per body slot can be set later in the app)")
     p.add_argument("--dance", help="the dance or piece, e.g. 'Salsa' or 'Giselle, act 2'")
     p.add_argument("--notes", help="anything else worth keeping with the take")
+    p.add_argument("--place", help="where it is recorded, e.g. 'Studio 2, Zaragoza'")
+    p.add_argument("--recorded-by", help="who records it (default: your user name)")
     add_input_options(p)
     p.set_defaults(run=cmd_record)
 
@@ -414,6 +457,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "and report the cleanup's corrections apart (off: against the raw recording)")
     add_input_options(p)
     p.set_defaults(run=cmd_check)
+
+    from app.cli_export import add_parser as add_export_parser
+    from app.cli_library import add_parsers as add_library_parsers
+    add_library_parsers(sub, _Parser)
+    add_export_parser(sub)
     return parser
 
 

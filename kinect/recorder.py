@@ -7,7 +7,9 @@ syncs to disk at least once per second.  Who waits is the source's rule
 than ``queue_s`` behind costs counted drops (:attr:`Recorder.dropped`); a
 replay waits for room, so a copy at any speed keeps every frame.  Whatever
 happens (a full disk, Ctrl+C, the sensor unplugged), every frame already
-written stays in the take.
+written stays in the take.  Once the take is closed, its SHA-256 goes into
+its journal (:mod:`kinect.library.journal`): the fixity an archive checks
+it against from then on.
 
 Metadata.  The take's ``start_time`` is the capture clock's: the local wall
 time (with its UTC offset) when the first frame was recorded; a source's
@@ -29,6 +31,7 @@ from pathlib import Path
 from convert.motion import Frame
 from kinect.buffers import FrameQueue
 from kinect.errors import KinectError
+from kinect.library.catalogue import record_written
 from kinect.source import FrameSource
 from kinect.take import TakeWriter
 
@@ -58,6 +61,7 @@ class Recorder:
         self._stop = threading.Event()
         self.finished = threading.Event()
         self.error: Exception | None = None
+        self.warnings: list[str] = []
 
     def start(self) -> None:
         """Checks the path, subscribes to the source and starts the writing thread."""
@@ -150,4 +154,16 @@ class Recorder:
                     self._writer.close()
                 except OSError as exc:
                     self.error = self.error or exc
+                self._record_fixity()
             self.finished.set()
+
+    def _record_fixity(self) -> None:
+        """The finished take's SHA-256 into its journal: its fixity from now on.
+
+        A failure here costs the checksum, not the take: it is a warning.
+        """
+        try:
+            record_written(self.path, self.path, "take")
+        except KinectError as exc:
+            self.warnings.append(f"{exc}: the take is complete, but its checksum was not "
+                                 "recorded (dancecap library verify --accept-unknown records it)")

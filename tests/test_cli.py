@@ -154,8 +154,8 @@ def test_info_text_names_the_dance_the_bodies_and_the_source_apart(tmp_path):
     _, out, err = run_cli("info", str(path), check_rc=0)
     lines = dict(line.split(":", 1) for line in out.splitlines() if ":" in line and line[0] != " ")
     assert lines["title"].strip() == "Duet" and lines["dance"].strip() == "Tango"
-    assert lines["body names"].strip() == "Ana, Dancer 2"
-    assert lines["start time"].strip() == "2026-12-15T09:30:12.345+01:00"
+    assert lines["dancers"].strip() == "Ana"
+    assert lines["recorded at"].strip() == "2026-12-15T09:30:12.345+01:00"
     assert lines["source"].strip() == "Salsa (CMU)"
     assert lines["credits"].strip() == "mocap.cs.cmu.edu credits"
     assert "notes" not in lines and err == ""

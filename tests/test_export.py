@@ -179,13 +179,13 @@ def test_two_takes_one_title_get_distinct_names_case_aside(tmp_path, takes):
     for name, title in (("x.ktake", "Salsa"), ("y.ktake", "salsa")):
         shutil.copy(DEMO_TAKE, folder / name)
         with Library(folder) as library:
-            library.edit(folder / name, {"title": title})
+            library.edit(folder / name, {"title": title, "take_number": 1})
     plan = plan_export([folder / "x.ktake", folder / "y.ktake"], tmp_path / "out", formats=["raw"])
-    assert [f.name for f in plan.files] == ["Salsa.ktake", "salsa-2.ktake"]
+    assert [f.name for f in plan.files] == ["Salsa take 1.ktake", "salsa take 1-2.ktake"]
     # Later, another take of that title does not take over the first one's files.
     run_export(plan_export([folder / "x.ktake"], tmp_path / "out", formats=["raw"]), workers=1)
     later = plan_export([folder / "y.ktake"], tmp_path / "out", formats=["raw"])
-    assert [(f.name, f.status) for f in later.files] == [("salsa-2.ktake", NEW)]
+    assert [(f.name, f.status) for f in later.files] == [("salsa take 1-2.ktake", NEW)]
 
 
 def test_a_title_that_climbs_stays_inside_the_folder(tmp_path, takes):
@@ -201,10 +201,10 @@ def test_a_title_that_climbs_stays_inside_the_folder(tmp_path, takes):
 
 
 def test_an_export_never_replaces_its_own_take(tmp_path):
-    take = tmp_path / "walk.ktake"
+    take = tmp_path / "walk take 1.ktake"
     shutil.copy(DEMO_TAKE, take)
     with Library(tmp_path) as library:
-        library.edit(take, {"title": "walk"})
+        library.edit(take, {"title": "walk", "take_number": 1})
     plan = plan_export([take], tmp_path, formats=["raw", "csv"])
     assert len(plan.failed) == 1 and "replace the take itself" in plan.failed[0]
     run_export(plan, force=True, workers=1)

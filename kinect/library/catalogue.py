@@ -41,6 +41,8 @@ from kinect.library.fixity import record_path, resolve_record, sha256_file
 from kinect.take import TAKE_SUFFIX, open_take
 
 CATALOGUE_NAME = "dancecap-catalogue.sqlite"
+# Who the journal says numbered a take that was recorded without a number.
+CATALOGUE_EDITOR = "dancecap catalogue"
 SCHEMA_VERSION = 1
 # Files the catalogue keeps no checksum of: its own, and the journals (the record itself).
 _OWN_SUFFIXES = (CATALOGUE_NAME, CATALOGUE_NAME + "-wal", CATALOGUE_NAME + "-shm",
@@ -236,7 +238,9 @@ class Library:
             return db
 
     def _migrate(self, db: sqlite3.Connection, version: int) -> None:
-        if version > 0 and any(v not in MIGRATIONS for v in range(version + 1, SCHEMA_VERSION + 1)):
+        has_tables = db.execute("SELECT COUNT(*) FROM sqlite_master WHERE type = 'table'").fetchone()[0]
+        if has_tables and (version == 0 or any(
+                v not in MIGRATIONS for v in range(version + 1, SCHEMA_VERSION + 1))):
             self.report(f"{self.catalogue_path}: catalogue version {version} is rebuilt from the "
                         f"take files as version {SCHEMA_VERSION}")
             self._drop_all(db)
@@ -331,16 +335,20 @@ class Library:
         journal = journals.read(path)
         files = journal.files
         n_edits = len(journal.edits)
-        row = self._db.execute("SELECT id, title_f, take_number FROM takes WHERE path = ?",
-                               (str(path),)).fetchone()
-        if md["take_number"] is None and md["title"]:
+        if md["take_number"] is None and md["title"] and problem is None:
             # A take recorded without a number (older, or imported) is numbered
-            # after the others of its title, and keeps that number while its title stays.
-            if row is not None and row["take_number"] and row["title_f"] == md_.fold(md["title"]):
-                number = row["take_number"]
-            else:
-                number = self._next_number(md["title"], exclude=str(path))
+            # after the others of its title, once: the number goes into its
+            # journal, so a rebuild or a later take never renumbers it.
+            number = self._next_number(md["title"], exclude=str(path))
+            try:
+                journals.append(path, {"event": "edit", "by": CATALOGUE_EDITOR, "changes": [
+                    {"path": "take_number", "old": None, "new": number}]})
+                n_edits += 1
+                stamp = stamp[:2] + _stamp(journals.journal_path(path))
+            except KinectError as exc:  # a read-only folder: numbered here only
+                self.report(str(exc))
             md = {**md, "take_number": number}
+        row = self._db.execute("SELECT id FROM takes WHERE path = ?", (str(path),)).fetchone()
         values = dict(
             path=str(path), size=stamp[0], mtime_ns=stamp[1], journal_size=stamp[2],
             journal_mtime_ns=stamp[3], present=1, title=md["title"],
@@ -630,7 +638,7 @@ def _parse_query(query: str) -> tuple[list[str], list]:
                 where.append("recorded_at >= ?")
                 params.append(value)
             else:
-                where.append("recorded_at < ?")
+                where.append("recorded_at != '' AND recorded_at < ?")
                 params.append(value)
         elif colon and key == "fixity" and value:
             if value not in FIXITY_STATES:

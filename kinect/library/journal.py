@@ -34,6 +34,7 @@ from __future__ import annotations
 import getpass
 import json
 import os
+import stat
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,9 +162,11 @@ def read(take: str | os.PathLike) -> Journal:
     path = journal_path(take)
     journal = Journal(path)
     try:
-        with open(path, "rb") as f:
-            if not os.path.isfile(path):
-                journal.problems.append(f"{path}: not a regular file")
+        # Non-blocking: opening a FIFO for reading would wait for a writer.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with open(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                journal.problems.append(f"{path}: not a regular file; not read")
                 return journal
             data = f.read(MAX_JOURNAL_BYTES + 1)
     except FileNotFoundError:

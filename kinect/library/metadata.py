@@ -179,7 +179,7 @@ def from_take_meta(meta: dict) -> dict:
     md["dancers"] = [dancers[s] for s in sorted(dancers)]
     origin = meta.get("recorded_from")
     if isinstance(origin, dict):
-        for field, keys in (("source", ("source", "title", "file")), ("credits", ("credits",))):
+        for field, keys in (("source", ("source", "title", "file")), ("credits", ("credits", "notes"))):
             if not md[field]:
                 for key in keys:
                     if isinstance(origin.get(key), str) and origin[key].strip():
