@@ -26,6 +26,7 @@ from __future__ import annotations
 import collections
 import logging
 import re
+import sqlite3
 import time
 import weakref
 from pathlib import Path
@@ -40,6 +41,8 @@ from convert.errors import DancecapError
 from convert.motion import Frame
 from convert.names import existing_bvh_files
 from kinect.buffers import LatestFrame
+from kinect.library import Library
+from kinect.library.journal import current_user
 from kinect.nite import open_device_source
 from kinect.recorder import Recorder
 from kinect.recordings import open_recording
@@ -572,6 +575,10 @@ class CaptureController(QObject):
         folder = self._takes_dir
         self.ensure_takes_dir()
         meta = {k: v for k, v in info.items() if v}
+        meta.setdefault("recorded_by", current_user())
+        number = self._next_take_number(folder, meta["title"]) if meta.get("title") else None
+        if number is not None:
+            meta["take_number"] = number
         if self._body_names:
             meta["body_names"] = list(self._body_names)
             meta.setdefault("dancer", ", ".join(n for n in self._body_names if n))
@@ -589,6 +596,17 @@ class CaptureController(QObject):
         self._update_auto_state()
         self.recording_changed.emit(True)
         self.recording_progress.emit(0.0, 0)
+
+    def _next_take_number(self, folder: Path, title: str) -> int | None:
+        """"take 4" after the folder's "take 3" of ``title``, from its catalogue as it is
+        (the library pane keeps it current; a take it has not seen yet is numbered
+        by the catalogue later, in its journal)."""
+        try:
+            with Library(folder, refresh=False) as library:
+                return library.next_take_number(title)
+        except (DancecapError, OSError, sqlite3.Error) as exc:
+            self.notice.emit(f"{folder}: the take is recorded without a take number ({exc})")
+            return None
 
     @staticmethod
     def _new_take_path(folder: Path, info: dict) -> Path:
@@ -611,6 +629,8 @@ class CaptureController(QObject):
         self.recording_progress.emit(self.recording_elapsed_s, self.recording_frames)
         if recorder.frames_written:
             self.take_saved.emit(recorder.path)
+        for warning in recorder.warnings:
+            self.notice.emit(warning)
         if recorder.error is not None:
             # The frames written so far are in the take; a full disk would fail the BVH too.
             self.error.emit(error_line(recorder.error, recorder.path))

@@ -461,3 +461,30 @@ def test_a_take_still_being_written_is_not_converted_yet(qtbot, controller, monk
     assert recorder.finished.wait(10)
     with open_take(controller.take_path) as take:
         take.verify()
+
+
+def test_takes_of_one_title_are_numbered_and_checksummed_as_recorded(qtbot, controller):
+    """Take 1, take 2 of one title; each take's SHA-256 in its journal when it ends,
+    and the BVH files converted from it beside it, as the library's fixity."""
+    from kinect.library import Library, journal
+    from kinect.library.fixity import sha256_file
+
+    controller.open_source("demo")
+    wait_for_frames(qtbot, controller)
+    takes = []
+    for _ in range(2):
+        record_for(qtbot, controller, 5, title="Jota")
+        with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
+            controller.stop_recording()
+        takes.append(controller.take_path)
+        with Library(controller.takes_dir) as library:  # as the library pane keeps it current
+            library.refresh()
+    numbers = []
+    for take in takes:
+        with open_take(take) as t:
+            numbers.append(t.motion.meta["take_number"])
+            assert t.motion.meta["recorded_by"]
+        files = journal.read(take).files
+        assert files[take.name].sha256 == sha256_file(take)[0]
+        assert {f.kind for f in files.values()} == {"take", "bvh"}
+    assert numbers == [1, 2]

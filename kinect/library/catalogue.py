@@ -574,10 +574,15 @@ class Library:
         return out
 
 
-def record_written(take: Path, file: Path, kind: str) -> str:
+def record_written(take: Path, file: Path, kind: str, *, sha256: str | None = None,
+                   size: int | None = None) -> str:
     """Checksum ``file`` into ``take``'s journal (no catalogue needed: the
-    recorder and the converters call this as they finish a file)."""
-    digest, size = sha256_file(file)
+    recorder and the converters call this as they finish a file).
+
+    A writer that hashed the bytes as it wrote them passes ``sha256`` and
+    ``size``, saving a second read.
+    """
+    digest, size = (sha256, size) if sha256 is not None and size is not None else sha256_file(file)
     journals.append(take, {"event": "file", "path": record_path(take, file), "kind": kind,
                            "sha256": digest, "size": size})
     return digest
