@@ -75,6 +75,23 @@ _SENSORS = {"utkinect": "kinect_v1", "msrc12": "kinect_v1", "msr_action3d": "kin
             "precog": "kinect_v1", "keraal": "kinect_v2", "keraal_vicon": "vicon",
             "labanotation": "kinect_v2"}
 
+# Whom each dataset credits, as its publishers ask to be cited (see ../shared/data's
+# READMEs); a take recorded from a dataset file keeps it (meta["credits"]).
+CREDITS = {
+    "utkinect": "UTKinect-Action3D, UT Austin: Xia, Chen & Aggarwal, \"View invariant human action "
+                "recognition using histograms of 3D joints\", CVPR Workshops 2012",
+    "msrc12": "MSRC-12, Microsoft Research Cambridge: Fothergill, Mentis, Kohli & Nowozin, "
+              "\"Instructing people for training gestural interactive systems\", CHI 2012",
+    "msr_action3d": "MSR Action3D, Microsoft Research: Li, Zhang & Liu, \"Action recognition based "
+                    "on a bag of 3D points\", CVPR Workshops 2010",
+    "precog": "PRECOG Dataset 2016, David Jardim (MIT License)",
+    "keraal": "KERAAL: Nguyen et al., \"A Medical Low-Back Pain Physical Rehabilitation Database "
+              "for Human Body Movement Analysis\", IJCNN 2024 (BSD 2-Clause)",
+    "keraal_vicon": "KERAAL: Nguyen et al., \"A Medical Low-Back Pain Physical Rehabilitation "
+                    "Database for Human Body Movement Analysis\", IJCNN 2024 (BSD 2-Clause)",
+    "labanotation": "Microsoft Labanotation Suite, Microsoft Corporation (MIT License)",
+}
+
 DEFAULT_FPS = 30.0
 
 # Whitespace-separated formats told apart by the count of numbers on a line.
@@ -310,7 +327,8 @@ def _build(lines: _Lines, fmt: str, joint_set: JointSet, positions_m: np.ndarray
                   fps_nominal=fps, orientations_abs=orientations_abs,
                   frame_values=frame_values or {},
                   meta={"format": fmt, "source": lines.path, "sensor": _SENSORS[fmt],
-                        "timing": timing, **meta})
+                        "timing": timing, "dataset": FORMATS[fmt].split(":")[0],
+                        "credits": CREDITS[fmt], **meta})
 
 
 def _read_utkinect(lines: _Lines, fps: float) -> Motion:

@@ -442,3 +442,14 @@ def test_cli_list_query_rebuild_and_the_default_library(library_dir, tmp_path, m
     assert [Path(r["path"]).name for r in json.loads(capsys.readouterr().out)] == ["b.ktake"]
     assert main(["library", "list", "--library", str(tmp_path / "nowhere")]) == 2
     assert "no such library folder" in capsys.readouterr().err
+
+
+def test_a_take_recorded_from_a_dataset_keeps_its_source_and_credits(tmp_path, data_dir, capsys):
+    out = tmp_path / "msrc.ktake"
+    assert main(["record", "--source", str(data_dir / "msrc-12/P1_1_1_p06.csv"), "--speed", "max",
+                 "--seconds", "1", "--title", "Gesture", "-o", str(out)]) == 0
+    md, problems = take_metadata(out)
+    assert problems == []
+    assert md["source"].startswith("MSRC-12: ") and md["source"].endswith("P1_1_1_p06.csv")
+    assert "Fothergill" in md["credits"] and "CHI 2012" in md["credits"]
+    assert md["notes"] == ""  # the dataset's credits are not the take's own notes

@@ -179,12 +179,15 @@ def from_take_meta(meta: dict) -> dict:
     md["dancers"] = [dancers[s] for s in sorted(dancers)]
     origin = meta.get("recorded_from")
     if isinstance(origin, dict):
-        for field, keys in (("source", ("source", "title", "file")), ("credits", ("credits", "notes"))):
-            if not md[field]:
-                for key in keys:
-                    if isinstance(origin.get(key), str) and origin[key].strip():
-                        md[field] = origin[key].strip()[:MAX_TEXT]
-                        break
+        said = {k: v.strip()[:MAX_TEXT] for k, v in origin.items() if isinstance(v, str) and v.strip()}
+        if not md["source"]:
+            # A dataset file is named by its dataset and file; a take by its title.
+            if "dataset" in said and "source" in said:
+                md["source"] = f"{said['dataset']}: {said['source']}"
+            else:
+                md["source"] = said.get("title") or said.get("source") or said.get("file", "")
+        if not md["credits"]:
+            md["credits"] = said.get("credits") or said.get("notes", "")
     return md
 
 
