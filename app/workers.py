@@ -16,6 +16,14 @@ is finished first), and its signals, delivered on the UI thread, are::
 reads.  :class:`WorkerProgress` is the progress dialog that goes with a
 worker: it closes for good when the worker finishes, however it finishes.
 
+:func:`task_worker` runs a plain function that reports progress through a
+callback (``Library.verify``, the batch export) as a :class:`TaskWorker`:
+its ``yielded(Progress)``, ``returned``, ``errored`` and ``finished`` are
+those of a generator worker, so the same progress dialog serves it, and
+``quit()`` makes its ``cancelled()`` true: the function stops early and
+``returned`` still carries what it did (the files checked, the files
+written).
+
 A worker never logs from its own thread (``logging`` calls
 ``threading.current_thread()``, which leaves a ``_DummyThread`` behind for
 a pool thread); it hands everything to the UI thread as signals.
@@ -24,17 +32,22 @@ a pool thread); it hands everything to the UI thread as signals.
 from __future__ import annotations
 
 import os
+import threading
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from PySide6 import QtCore, QtWidgets
-from superqt.utils import GeneratorWorker, thread_worker
+from superqt.utils import FunctionWorker, GeneratorWorker, thread_worker
+from superqt.utils._qthreading import WorkerBaseSignals
 
 from convert.errors import DancecapError
 from convert.motion import Motion
 from convert.pipeline import convert_steps
+from kinect.library import record_written
 from kinect.recordings import open_recording
+from kinect.take import TAKE_SUFFIX
 
 
 @dataclass(frozen=True)
@@ -70,7 +83,8 @@ class WorkerBug(Exception):
 # Errors go to whoever connects errored (without ignore_errors superqt re-raises them on
 # the UI thread, out of an event handler).
 @thread_worker(start_thread=False, ignore_errors=True)
-def _convert(recording, out: Path, name: str, options: dict, overwrite: bool):
+def _convert(recording, out: Path, name: str, options: dict, overwrite: bool,
+             fixity_take: Path | None):
     try:
         motion = recording
         if not isinstance(motion, Motion):
@@ -84,8 +98,17 @@ def _convert(recording, out: Path, name: str, options: dict, overwrite: bool):
             try:
                 fraction, what = next(steps)
             except StopIteration as done:
-                return done.value
+                results = done.value
+                break
             yield Progress(fraction, what)
+        if fixity_take is not None:
+            for result in results:
+                try:
+                    record_written(fixity_take, result.path, "bvh")
+                except DancecapError as exc:
+                    # The BVH file is written and good; only its checksum is not on record.
+                    yield Notice(f"{exc} (the checksum of {result.path.name} is not recorded)")
+        return results
     except DancecapError:
         raise
     except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
@@ -118,18 +141,24 @@ def cleanup_worker(motion: Motion) -> GeneratorWorker:
 
 
 def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathLike, *, name: str,
-                      options: dict, overwrite: bool = False) -> GeneratorWorker:
+                      options: dict, overwrite: bool = False,
+                      fixity_take: str | os.PathLike | None = None) -> GeneratorWorker:
     """A worker (not started) converting ``recording`` to BVH files in folder ``out``.
 
     ``recording`` is a Motion, or the path of a recording, opened on the
     worker's thread (its non-fatal findings are yielded as Notice).
     ``name`` is the files' stem, ``options`` the pipeline's keyword options
     (method, profile, units, fps, rotation_order); existing files are
-    replaced only with ``overwrite``.
+    replaced only with ``overwrite``.  Each BVH file written is checksummed
+    into the journal of ``fixity_take`` (default: ``recording`` itself when
+    it is a take file), so the library knows it for what it was written as.
     """
     if not isinstance(recording, Motion):
         recording = Path(recording)
-    return _convert(recording, Path(out), name, dict(options), overwrite)
+        if fixity_take is None and recording.name.endswith(TAKE_SUFFIX):
+            fixity_take = recording
+    return _convert(recording, Path(out), name, dict(options), overwrite,
+                    None if fixity_take is None else Path(fixity_take))
 
 
 def fill_summary(results: list) -> str:
@@ -145,7 +174,55 @@ def fill_summary(results: list) -> str:
     return " | ".join(parts)
 
 
-def start_worker(worker: GeneratorWorker) -> None:
+class _TaskSignals(WorkerBaseSignals):
+    yielded = QtCore.Signal(object)  # Progress, from the function's progress callback
+
+
+class TaskWorker(FunctionWorker):
+    """A function worker whose function reports progress and can be cancelled (see
+    :func:`task_worker`)."""
+
+    def __init__(self, func: Callable, *args, **kwargs):
+        self._cancel = threading.Event()
+        self._per_mille = -1
+        super().__init__(self._call, func, args, kwargs)
+        self.signals = _TaskSignals()
+
+    def quit(self) -> None:
+        """Ask the function to stop (its ``cancelled()`` turns true); what it returns
+        still arrives on ``returned``."""
+        self._cancel.set()
+
+    @property
+    def cancel_requested(self) -> bool:
+        return self._cancel.is_set()
+
+    def _progress(self, fraction: float, what: str) -> None:
+        # Called on the worker's thread; a signal per thousandth at most.
+        per_mille = int(1000 * min(max(fraction, 0.0), 1.0))
+        if per_mille != self._per_mille:
+            self._per_mille = per_mille
+            self.signals.yielded.emit(Progress(per_mille / 1000, what))
+
+    def _call(self, func: Callable, args: tuple, kwargs: dict):
+        try:
+            return func(*args, progress=self._progress, cancelled=self._cancel.is_set, **kwargs)
+        except (DancecapError, OSError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
+            raise WorkerBug(exc) from exc
+
+
+def task_worker(func: Callable, *args, **kwargs) -> TaskWorker:
+    """A worker (not started) calling ``func(*args, progress=..., cancelled=..., **kwargs)``
+    on the thread pool: ``progress(fraction 0..1, what)`` reaches ``yielded`` as a
+    Progress, ``cancelled()`` is true once ``quit()`` was called.  Bad input (a
+    DancecapError, an OSError) reaches ``errored`` as it is, anything else as a
+    WorkerBug."""
+    return TaskWorker(func, *args, **kwargs)
+
+
+def start_worker(worker: GeneratorWorker | FunctionWorker) -> None:
     """Start ``worker`` on Qt's global thread pool now.
 
     superqt's own ``start()`` defers to the next pass of the event loop when
@@ -181,7 +258,7 @@ class WorkerProgress(QtWidgets.QProgressDialog):
     the next message box.)
     """
 
-    def __init__(self, worker: GeneratorWorker, title: str, label: str, parent=None):
+    def __init__(self, worker: GeneratorWorker | TaskWorker, title: str, label: str, parent=None):
         super().__init__(label, "Cancel", 0, 1000, parent)
         self.setWindowTitle(title)
         self.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
