@@ -18,7 +18,8 @@ Export asks for the options and folder (default: the session's takes
 folder, created if missing), asks "Replace / Keep both / Cancel" before
 converting over existing files, then converts on a worker
 (:func:`app.workers.conversion_worker`) behind a progress dialog that
-closes for good however the worker ends.
+closes for good however the worker ends.  The BVH files exported from a
+take are checksummed into its journal (the library's fixity).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.palette import body_hex
+from app.questions import ButtonRole, ask
 from app.settings import ConversionFields, Settings, folder_field
 from app.text import body_label, format_clock
 from app.workers import (WorkerBug, WorkerProgress, conversion_worker, error_line, fill_summary,
@@ -43,6 +45,7 @@ from convert.motion import NOT_TRACKED, Motion
 from convert.names import bvh_paths, free_stem
 from convert.timing import dancers
 from kinect.playback import Clock, Playback, check_speed
+from kinect.take import TAKE_SUFFIX
 
 log = logging.getLogger(__name__)
 
@@ -180,6 +183,7 @@ class ReviewPane(QtWidgets.QWidget):
         self._takes_dir = takes_dir
         self._clock = clock
         self._motion: Motion | None = None
+        self._path: Path | None = None
         self._name = "take"
         self._speed = 1.0
         self._loop = False
@@ -361,6 +365,7 @@ class ReviewPane(QtWidgets.QWidget):
         """
         self.pause()
         self._motion = motion
+        self._path = None if path is None else Path(path)
         self._name = _export_name(motion, path)
         self._frame = 0
         if motion is None or motion.n_frames == 0:
@@ -387,6 +392,17 @@ class ReviewPane(QtWidgets.QWidget):
         if motion is not None and self.isVisible():
             # The keys act on what the user just opened.
             self.setFocus(QtCore.Qt.FocusReason.OtherFocusReason)
+
+    def set_body_names(self, names) -> None:
+        """The dancers' names by body slot changed (edited in the library): the body
+        choice and the plot say them from now on (the motion's ``meta["body_names"]``
+        too, so that every view of it agrees)."""
+        if self._motion is None:
+            return
+        self._motion.meta["body_names"] = [str(n) for n in names]
+        for k in range(self.body_box.count()):
+            self.body_box.setItemText(k, body_label(self.body_box.itemData(k), names))
+        self._update_plot()
 
     def set_marks(self, marks: list[tuple[int, str]], summary: str = "") -> None:
         """Mark on the timeline where cleanup repaired the motion: ``marks`` are
@@ -641,24 +657,19 @@ class ReviewPane(QtWidgets.QWidget):
         folder = taken[0].parent
         names = ", ".join(p.name for p in taken)
         verb, them = ("exists", "it") if len(taken) == 1 else ("exist", "them")
-        box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Question, "Export BVH",
-                                    f"{names} already {verb} in {folder}.", parent=self)
-        box.setInformativeText(f"Replace {them}, or keep both and write "
-                               + ", ".join(p.name for p in instead) + "?")
-        replace = box.addButton("Replace", QtWidgets.QMessageBox.ButtonRole.DestructiveRole)
-        keep = box.addButton("Keep both", QtWidgets.QMessageBox.ButtonRole.AcceptRole)
-        cancel = box.addButton(QtWidgets.QMessageBox.StandardButton.Cancel)
-        box.setDefaultButton(keep)
-        box.setEscapeButton(cancel)
-        box.exec()
-        clicked = box.clickedButton()
-        box.deleteLater()
-        return REPLACE if clicked is replace else KEEP_BOTH if clicked is keep else CANCEL
+        return ask(self, "Export BVH", f"{names} already {verb} in {folder}.",
+                   f"Replace {them}, or keep both and write "
+                   + ", ".join(p.name for p in instead) + "?",
+                   [("Replace", ButtonRole.DestructiveRole, REPLACE),
+                    ("Keep both", ButtonRole.AcceptRole, KEEP_BOTH)], default=KEEP_BOTH,
+                   cancel=CANCEL)
 
     def _start_worker(self, folder: Path, stem: str, options: dict, *, overwrite: bool) -> None:
         """The one place that runs the conversion: a worker and its progress dialog."""
+        # A take's exports are checksummed into its journal, as its own BVH files are.
+        take = self._path if self._path is not None and self._path.suffix == TAKE_SUFFIX else None
         worker = conversion_worker(self._motion, folder, name=stem, options=options,
-                                   overwrite=overwrite)
+                                   overwrite=overwrite, fixity_take=take)
         self._progress = WorkerProgress(worker, "Export BVH", "Converting…", self)
         # Bound methods of this QObject: Qt queues the worker's signals to the UI thread.
         worker.returned.connect(self._export_finished)
