@@ -1,4 +1,4 @@
-"""The main window: live viewport, preview, record/stop panel, takes list and review.
+"""The main window: live viewport, preview, record/stop panel, the Library pane and review.
 
 The window owns no capture logic: it receives a :class:`CaptureController`
 (the model) and subscribes to its signals.  The capture thread never touches
@@ -9,7 +9,9 @@ What the window guarantees a studio:
 - the Source box and the status bar always name what is actually playing
   (:func:`app.capture.source_label`), and a review says which file it shows;
 - one takes folder per session (:attr:`CaptureController.takes_dir`), shown
-  in Settings and used by every dialog;
+  in Settings and used by every dialog, its catalogue in the Library pane;
+- a take under review names its dancers as the library does (the take's
+  header with its journal's edits), and follows an edit made meanwhile;
 - quitting while a take is recorded or converted asks what to do, and a
   take never converted is converted at the next start;
 - a non-fatal finding (a recovered take, a truncated BVH read in part, the
@@ -18,6 +20,7 @@ What the window guarantees a studio:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 
@@ -29,14 +32,17 @@ from app.record_panel import RecordPanel
 from app.review import SHORTCUTS as REVIEW_SHORTCUTS
 from app.review import ReviewPane
 from app.settings import Settings, SettingsDialog
-from app.takes import TakesList
+from app.library import LibraryPane
 from app.text import format_clock
 from app.viewport import ARMED, COUNTDOWN, IDLE, RECORDING, WAITING, SkeletonView
 from app.workers import WorkerBug, cleanup_worker, error_line, start_worker, wait_for_workers
 from convert.cleanup.live import LiveFilter
 from convert.errors import DancecapError
+from kinect.library import take_metadata
+from kinect.library.metadata import dancer_names
 from kinect.recordings import open_recording
 from kinect.session import AutoState
+from kinect.take import TAKE_SUFFIX
 
 log = logging.getLogger(__name__)
 
@@ -45,10 +51,16 @@ OPEN_FILTER = ("Recordings (*.ktake *.bvh *.txt *.csv);;Takes (*.ktake);;BVH (*.
 CHOOSE_FILE = "choose"
 MIN_WINDOW_SIZE = (960, 600)
 # The docks give way before the 3D views: at most this share of the window each.
-RECORD_DOCK_SHARE, TAKES_DOCK_SHARE = 0.26, 0.24
+RECORD_DOCK_SHARE, LIBRARY_DOCK_SHARE = 0.26, 0.24
 APP_SHORTCUTS = (("Ctrl+R", "Start / stop recording (or cancel the countdown)"),
                  ("Ctrl+O", "Open a take, dataset or BVH file for review"),
                  ("Ctrl+Q", "Quit (asks first while recording or converting)"),
+                 ("Ctrl+F", "Library: search the takes"),
+                 ("Enter", "Library: review the take"),
+                 ("F2 or double-click", "Library: edit the title, dance or place in place"),
+                 ("Ctrl+I", "Library: every detail of the take, with its history"),
+                 ("Ctrl+E", "Library: export the selected takes"),
+                 ("F5", "Library: refresh the catalogue from the files"),
                  ("Delete", "Move the selected takes to the trash"),
                  ("Ctrl+Z", "Undo the last delete"),
                  ("Escape", "Back to live from a review"))
@@ -71,6 +83,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._quit_progress: QtWidgets.QProgressDialog | None = None
         self._cleanup_worker = None
         self._live_filter: LiveFilter | None = None
+        self._review_header_meta: dict | None = None  # the take's own, before the journal's names
         self.setWindowTitle("dancecap")
         self.setMinimumSize(*MIN_WINDOW_SIZE)
         self.resize(1280, 800)
@@ -82,7 +95,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.review = ReviewPane(settings, takes_dir=lambda: controller.takes_dir)
         self.review.setVisible(False)
         self.record_panel = RecordPanel(controller, settings)
-        self.takes_list = TakesList(controller)
+        self.library_pane = LibraryPane(controller, settings)
 
         top = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         top.addWidget(self.live_view)
@@ -111,13 +124,13 @@ class MainWindow(QtWidgets.QMainWindow):
                                      | QtWidgets.QDockWidget.DockWidgetFeature.DockWidgetClosable)
         self.record_dock.setWidget(scroll)
         self.addDockWidget(QtCore.Qt.DockWidgetArea.RightDockWidgetArea, self.record_dock)
-        self.takes_dock = QtWidgets.QDockWidget("Takes", self)
-        self.takes_dock.setObjectName("takes_dock")
-        self.takes_dock.setFeatures(self.record_dock.features())
-        self.takes_dock.setWidget(self.takes_list)
-        self.addDockWidget(QtCore.Qt.DockWidgetArea.BottomDockWidgetArea, self.takes_dock)
+        self.library_dock = QtWidgets.QDockWidget("Library", self)
+        self.library_dock.setObjectName("library_dock")
+        self.library_dock.setFeatures(self.record_dock.features())
+        self.library_dock.setWidget(self.library_pane)
+        self.addDockWidget(QtCore.Qt.DockWidgetArea.BottomDockWidgetArea, self.library_dock)
         self.resizeDocks([self.record_dock], [330], QtCore.Qt.Orientation.Horizontal)
-        self.resizeDocks([self.takes_dock], [170], QtCore.Qt.Orientation.Vertical)
+        self.resizeDocks([self.library_dock], [170], QtCore.Qt.Orientation.Vertical)
 
         self._build_toolbar()
         self._build_menus()
@@ -139,9 +152,11 @@ class MainWindow(QtWidgets.QMainWindow):
         c.conversion_failed.connect(self._quit_when_converted)
         c.conversion_cancelled.connect(self._quit_when_converted)
         c.takes_dir_changed.connect(self._takes_dir_changed)
-        self.takes_list.review_requested.connect(self.open_for_review)
-        self.takes_list.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
-        self.takes_list.error.connect(self.show_error)
+        self.library_pane.review_requested.connect(self.open_for_review)
+        self.library_pane.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
+        self.library_pane.notice.connect(self._library_notice)
+        self.library_pane.error.connect(self.show_error)
+        self.library_pane.metadata_changed.connect(self._metadata_changed)
         self.review.frame_changed.connect(self._show_review_frame)
         self.review.exported.connect(self._exported)
         self.review.units_changed.connect(self._review_units_changed)
@@ -191,7 +206,7 @@ class MainWindow(QtWidgets.QMainWindow):
         file_menu = self.menuBar().addMenu("&File")
         open_action = file_menu.addAction("&Open for review…", self._open_dialog)
         open_action.setShortcut(QtGui.QKeySequence.StandardKey.Open)
-        file_menu.addAction("Open &takes folder", self.takes_list.open_folder)
+        file_menu.addAction("Open &takes folder", self.library_pane.open_folder)
         file_menu.addAction("&Settings…", self._settings_dialog)
         file_menu.addSeparator()
         self.quit_action = file_menu.addAction("&Quit", self.close)
@@ -199,9 +214,19 @@ class MainWindow(QtWidgets.QMainWindow):
         self.quit_action.setShortcutContext(app_shortcut)
 
         edit_menu = self.menuBar().addMenu("&Edit")
-        self.takes_list.undo_action.setShortcut(QtGui.QKeySequence.StandardKey.Undo)
-        edit_menu.addAction(self.takes_list.undo_action)
-        edit_menu.addAction(self.takes_list.delete_action)
+        pane = self.library_pane
+        pane.undo_action.setShortcut(QtGui.QKeySequence.StandardKey.Undo)
+        pane.undo_action.setShortcutContext(QtCore.Qt.ShortcutContext.WindowShortcut)
+        edit_menu.addAction(pane.undo_action)
+        edit_menu.addAction(pane.delete_action)
+
+        library_menu = self.menuBar().addMenu("&Library")
+        pane.find_action.setShortcutContext(QtCore.Qt.ShortcutContext.WindowShortcut)
+        for action in (pane.find_action, pane.details_action, pane.export_action):
+            library_menu.addAction(action)
+        library_menu.addSeparator()
+        library_menu.addAction(pane.verify_action)
+        library_menu.addAction(pane.refresh_action)
 
         record_menu = self.menuBar().addMenu("&Record")
         self.record_action = record_menu.addAction("Start/stop &recording", self.toggle_recording)
@@ -216,7 +241,7 @@ class MainWindow(QtWidgets.QMainWindow):
         view_menu.addAction(self.follow_action)
         view_menu.addSeparator()
         view_menu.addAction(self.record_dock.toggleViewAction())
-        view_menu.addAction(self.takes_dock.toggleViewAction())
+        view_menu.addAction(self.library_dock.toggleViewAction())
 
         help_menu = self.menuBar().addMenu("&Help")
         help_menu.addAction("&Keyboard shortcuts", self.show_shortcuts)
@@ -385,6 +410,11 @@ class MainWindow(QtWidgets.QMainWindow):
             self.show_notice(text)
         self._reviewing = path
         self._review_units = units
+        self._review_header_meta = motion.meta
+        if path.name.endswith(TAKE_SUFFIX):
+            motion = dataclasses.replace(motion, meta={**motion.meta, "body_names":
+                                                       self._library_names(path, motion.meta,
+                                                                           motion.n_bodies)})
         self.review.setVisible(True)
         self.back_to_live_action.setVisible(True)
         self.review.set_motion(motion, path=path, bvh_units=units)
@@ -400,6 +430,26 @@ class MainWindow(QtWidgets.QMainWindow):
         self._update_status()
         self.review.setFocus()  # the playback keys work at once
         return True
+
+    def _library_names(self, take: Path, header_meta: dict, n_slots: int) -> list[str]:
+        """The dancers' names of ``take`` as the library knows them (its header's, with
+        its journal's edits); a journal's damaged lines are said once."""
+        md, problems = take_metadata(take, header_meta)
+        for text in problems:
+            self.show_notice(text)
+        return dancer_names(md, n_slots)
+
+    def _metadata_changed(self, take: Path) -> None:
+        """A take's metadata was edited in the library: a review of it says the new names."""
+        motion = self.review.motion
+        if (self._reviewing is None or motion is None or self._review_header_meta is None
+                or Path(take).absolute() != self._reviewing.absolute()):
+            return
+        names = self._library_names(Path(take), self._review_header_meta, motion.n_bodies)
+        self.review.set_body_names(names)
+        self.live_view.set_body_names(names)
+        # The preview draws a reviewed motion with its own meta["body_names"], set just above.
+        self.preview.set_body_names(self.controller.body_names)
 
     def _start_review_cleanup(self, motion) -> None:
         """With cleanup on, clean the recording under review in the background, as a
@@ -477,7 +527,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if motion is not None:
             self.preview.set_recorded(motion, list(paths))
             self.preview.show_recorded(self.review.current_frame)
-        self.takes_list.refresh()
+        self.library_pane.refresh()
 
     def _conversion_finished(self, take_path, bvh_paths) -> None:
         self.statusBar().showMessage(f"Saved {Path(take_path).name} and {len(bvh_paths)} BVH "
@@ -494,6 +544,13 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _takes_dir_changed(self, folder: Path) -> None:
         self.statusBar().showMessage(f"Takes folder: {folder}", 8000)
+
+    def _library_notice(self, text: str) -> None:
+        """What the catalogue reported (rebuilt, a take it cannot read): in the status bar
+        and :attr:`notices`, without a dialog (a folder of unreadable takes would bring
+        one per take)."""
+        self.notices.append(text)
+        self.statusBar().showMessage(text, 15000)
 
     # -- messages --------------------------------------------------------------------------------------
 
@@ -589,8 +646,8 @@ class MainWindow(QtWidgets.QMainWindow):
         if self.record_dock.width() > RECORD_DOCK_SHARE * width:
             self.resizeDocks([self.record_dock], [int(RECORD_DOCK_SHARE * width)],
                              QtCore.Qt.Orientation.Horizontal)
-        if self.takes_dock.height() > TAKES_DOCK_SHARE * height:
-            self.resizeDocks([self.takes_dock], [int(TAKES_DOCK_SHARE * height)],
+        if self.library_dock.height() > LIBRARY_DOCK_SHARE * height:
+            self.resizeDocks([self.library_dock], [int(LIBRARY_DOCK_SHARE * height)],
                              QtCore.Qt.Orientation.Vertical)
 
     def closeEvent(self, event: QtGui.QCloseEvent) -> None:
@@ -611,6 +668,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._status_timer.stop()
         self._stop_review_cleanup()
         self.review.shutdown()
+        self.library_pane.shutdown()
         self.controller.shutdown()
         wait_for_workers()
         super().closeEvent(event)

@@ -20,6 +20,7 @@ from PySide6 import QtCore, QtWidgets  # noqa: E402
 
 from app.capture import bvh_files_of  # noqa: E402
 from app.gui import start_session  # noqa: E402
+from app.library import BVH  # noqa: E402
 from app.text import format_clock  # noqa: E402
 from kinect.take import open_take, write_take  # noqa: E402
 
@@ -332,7 +333,7 @@ def test_quit_later_keeps_the_take_and_the_next_start_converts_it(qtbot, session
     again = session()
     qtbot.waitUntil(lambda: len(bvh_files_of(take)) == 2, timeout=TIMEOUT_MS)
     qtbot.waitUntil(lambda: settings.pending_conversions == [], timeout=5000)
-    qtbot.waitUntil(lambda: again.takes_list.item_for(take).text(5) == "2 files", timeout=5000)
+    qtbot.waitUntil(lambda: again.library_pane.cell(take, BVH) == "2 files", timeout=5000)
 
 
 def test_quit_now_converts_then_closes(qtbot, window):
@@ -451,7 +452,7 @@ def test_at_the_minimum_size_the_3d_view_keeps_priority(qtbot, window):
     QtWidgets.QApplication.processEvents()
     assert window.live_view.width() >= 300 and window.live_view.height() >= 300
     assert window.record_dock.width() <= window.live_view.width()
-    assert window.takes_dock.height() <= 0.25 * window.height()
+    assert window.library_dock.height() <= 0.25 * window.height()
 
 
 def test_help_lists_the_keyboard_shortcuts(qtbot, window):
@@ -553,3 +554,35 @@ def test_the_live_view_is_smoothed_for_display_only(qtbot, window, settings):
     window._last_serial = -1
     window._paint_latest()
     np.testing.assert_array_equal(drawn[-1], window.controller.latest()[0].positions_m)
+
+
+# -- issue 11: the Library pane in the window --------------------------------------------------------
+
+def test_a_take_under_review_names_its_dancers_from_the_library(qtbot, window, reviewed_take):
+    """Names edited in the library (the journal, not the take) reach the review and the
+    preview, at once for the take under review."""
+    from kinect.library import Library
+
+    take = reviewed_take
+    pane = window.library_pane
+    qtbot.waitUntil(lambda: pane.model.row_of(take) is not None, timeout=TIMEOUT_MS)
+    before = take.read_bytes()
+    assert pane.save_details(take, {"dancers.1.name": "Ana", "dancers.2.name": "Luis"}) is None
+    assert window.review.body_box.itemText(0) == "Ana"  # the review under way follows
+    assert window.review.motion.meta["body_names"][:2] == ["Ana", "Luis"]
+    assert window.live_view.body_names[:2] == ("Ana", "Luis")
+    window.back_to_live()
+    assert window.open_for_review(take)  # and a new review reads them from the journal
+    assert [window.review.body_box.itemText(k) for k in range(2)] == ["Ana", "Luis"]
+    qtbot.waitUntil(lambda: window.preview.table.rowCount() > 0, timeout=TIMEOUT_MS)
+    assert take.read_bytes() == before
+    assert Library(take.parent).entry(take).metadata["dancers"][0]["name"] == "Ana"
+
+
+def test_the_library_menu_and_dock(qtbot, window):
+    menus = {a.text().replace("&", ""): a.menu() for a in window.menuBar().actions()}
+    labels = [a.text() for a in menus["Library"].actions() if a.text()]
+    assert labels == ["Find", "Details…", "Export…", "Verify files", "Refresh the catalogue"]
+    assert window.library_dock.windowTitle() == "Library"
+    press(qtbot, window, QtCore.Qt.Key.Key_F)
+    assert window.library_pane.search.hasFocus()

@@ -1,4 +1,6 @@
-"""The takes list: columns, rename with the BVH files, trash with undo, convert, states."""
+"""A take's files moved together (rename, trash with undo), and the takes list's
+behaviours the Library pane keeps: columns, states while recording and converting,
+convert from the menu, the folder followed."""
 
 from __future__ import annotations
 
@@ -12,49 +14,37 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import Qt  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from app.capture import CaptureController, bvh_files_of  # noqa: E402
-from app.takes import NOT_CONVERTED, Trash, TakesList, read_entry, rename_take, take_files  # noqa: E402
+from app.capture import bvh_files_of  # noqa: E402
+from app.library import (BVH, DANCE, DANCERS, DANCERS_ROLE, DURATION, NOT_CONVERTED,  # noqa: E402
+                         RECORDED, TITLE, UNREADABLE, LibraryPane, format_recorded)
+from app.takes import Trash, rename_take, take_files  # noqa: E402
+from kinect.errors import KinectError  # noqa: E402
+from kinect.library import journal, journal_path, record_written  # noqa: E402
 from kinect.recordings import open_recording  # noqa: E402
 from kinect.take import open_take, write_take  # noqa: E402
 from resources import DEMO_TAKE  # noqa: E402
+from tests.library_fixtures import controller, folder, trash_home  # noqa: E402, F401 - fixtures
 
 TIMEOUT_MS = 30000
 
 
-@pytest.fixture
-def trash_home(tmp_path, monkeypatch):
-    """The desktop trash inside the test's folder, never the user's."""
-    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "xdg"))
-    monkeypatch.setenv("HOME", str(tmp_path))
-    return tmp_path / "xdg" / "Trash"
-
-
-@pytest.fixture
-def folder(tmp_path):
-    f = tmp_path / "takes"
-    f.mkdir()
-    return f
-
-
-@pytest.fixture
+@pytest.fixture(scope="module")
 def demo():
     return open_recording(DEMO_TAKE)
 
 
 @pytest.fixture
-def controller(qtbot, settings, folder):
-    c = CaptureController(settings, output_dir=folder)
-    yield c
-    c.shutdown()
-
-
-@pytest.fixture
-def takes(qtbot, controller):
-    w = TakesList(controller)
-    qtbot.addWidget(w)
-    w.resize(900, 300)
+def pane(qtbot, controller, settings):
+    w = LibraryPane(controller, settings)
+    w.resize(1000, 300)
     w.show()
-    return w
+    qtbot.waitUntil(lambda: not w.refreshing, timeout=TIMEOUT_MS)
+    yield w
+    # Closed here, not by qtbot (before this runs): the pane must hear its workers end.
+    w.shutdown()
+    qtbot.waitUntil(lambda: not w.refreshing and not w.busy_with_task, timeout=TIMEOUT_MS)
+    w.close()
+    w.deleteLater()
 
 
 def make_take(folder, name, motion, mtime=None, **meta):
@@ -65,91 +55,137 @@ def make_take(folder, name, motion, mtime=None, **meta):
     return path
 
 
-def test_columns_show_title_dancers_dance_duration_recorded_and_bvh_state(takes, folder, demo):
+def test_columns_show_title_dancers_dance_duration_recorded_and_bvh_state(pane, folder, demo):
     take = make_take(folder, "t1", demo, title="Basic step", dance="salsa",
                      body_names=["Ana", ""], start_time="2026-12-15T09:30:00+00:00")
     (folder / "t1_dancer1.bvh").write_text("")
     (folder / "t1_dancer2.bvh").write_text("")
-    make_take(folder, "t2", demo, title="")
-    takes.refresh()
-    assert takes.takes() == sorted(takes.takes(), key=lambda p: -p.stat().st_mtime)
-    item = takes.item_for(take)
-    assert item.text(0) == "Basic step" and item.text(2) == "salsa"
-    assert item.text(1) == "Ana, Dancer 2"
-    assert item.text(3) == "00:" + f"{demo.duration_s:04.1f}".rjust(4, "0")
-    assert item.text(4).startswith("2026-12-15")
-    assert item.text(5) == "2 files" and item.childCount() == 2
-    label = takes.itemWidget(item, 1)
-    assert "#e69f00" in label.text() and "#56b4e9" in label.text()
-    other = takes.item_for(folder / "t2.ktake")
-    assert other.text(0) == "t2" and other.text(5) == NOT_CONVERTED
+    other = make_take(folder, "t2", demo, title="")
+    pane.update_take(take)
+    pane.update_take(other)
+    assert pane.cell(take, TITLE) == "Basic step, take 1" and pane.cell(take, DANCE) == "salsa"
+    assert pane.cell(take, DANCERS) == "Ana, Dancer 2"
+    assert pane.cell(take, DURATION) == "00:" + f"{demo.duration_s:04.1f}".rjust(4, "0")
+    assert pane.cell(take, RECORDED) == format_recorded("2026-12-15T09:30:00+00:00")
+    assert pane.cell(take, BVH) == "2 files"
+    assert pane.cell(other, BVH) == NOT_CONVERTED
+    row = pane.model.row_of(take)
+    labels = pane.model.index(row, DANCERS).data(DANCERS_ROLE)
+    assert labels == [("Ana", 0), ("Dancer 2", 1)]  # drawn in body slot 0's and 1's colours
+    assert "t1_dancer2.bvh" in pane.model.index(row, BVH).data(Qt.ItemDataRole.ToolTipRole)
 
 
-def test_double_click_does_not_collapse_and_asks_for_review(qtbot, takes, folder, demo):
+def test_a_take_without_a_start_time_shows_its_file_time(pane, folder, demo):
+    take = make_take(folder, "t", demo, mtime=1_000_000)
+    pane.update_take(take)
+    assert pane.entry_for(take).metadata["recorded_at"] == ""
+    assert pane.cell(take, RECORDED).startswith("1970-01-12")
+
+
+def test_double_click_on_a_plain_cell_asks_for_review(qtbot, pane, folder, demo):
     take = make_take(folder, "t1", demo)
-    (folder / "t1.bvh").write_text("")
-    takes.refresh()
-    item = takes.item_for(take)
-    with qtbot.waitSignal(takes.review_requested, timeout=1000) as asked:
-        takes.itemDoubleClicked.emit(item.child(0), 0)
-    assert asked.args == [take] and item.isExpanded()
-    assert not takes.expandsOnDoubleClick()
+    pane.update_take(take)
+    index = pane.model.index(pane.model.row_of(take), DURATION)
+    with qtbot.waitSignal(pane.review_requested, timeout=1000) as asked:
+        pane.table.doubleClicked.emit(index)
+    assert asked.args == [take]
 
 
-def test_an_unreadable_take_is_listed_saying_why(takes, folder):
-    (folder / "broken.ktake").write_bytes(b"KTAKE\r\n\x1a" + b"\x00" * 100)
-    takes.refresh()
-    item = takes.item_for(folder / "broken.ktake")
-    assert item.text(5) == "unreadable" and "broken.ktake" in item.toolTip(0)
+def test_an_unreadable_take_is_listed_saying_why(pane, folder):
+    broken = folder / "broken.ktake"
+    broken.write_bytes(b"KTAKE\r\n\x1a" + b"\x00" * 100)
+    pane.update_take(broken)
+    assert pane.cell(broken, BVH) == UNREADABLE
+    tip = pane.model.index(pane.model.row_of(broken), TITLE).data(Qt.ItemDataRole.ToolTipRole)
+    assert "broken.ktake" in tip and "\n" in tip  # the path, then why
 
 
-def test_rename_moves_the_take_and_its_bvh_files_together(folder, demo):
+def test_rename_moves_the_take_its_bvh_files_and_its_journal_together(folder, demo):
     take = make_take(folder, "old", demo)
     for k in (1, 2):
         (folder / f"old_dancer{k}.bvh").write_text(str(k))
+        record_written(take, folder / f"old_dancer{k}.bvh", "bvh")
+    record_written(take, take, "take")
     new = rename_take(take, "new name")
     assert new == folder / "new name.ktake" and open_take(new).frames == demo.n_frames
     assert [p.name for p in bvh_files_of(new)] == ["new name_dancer1.bvh", "new name_dancer2.bvh"]
     assert (folder / "new name_dancer2.bvh").read_text() == "2"
     assert not list(folder.glob("old*"))
+    log = journal.read(new)
+    assert log.events[-1]["event"] == "rename"
+    assert log.events[-1]["names"]["old.ktake"] == "new name.ktake"
+    # The checksums follow the files to their new names.
+    assert sorted(log.files) == ["new name.ktake", "new name_dancer1.bvh", "new name_dancer2.bvh"]
 
 
 def test_rename_refuses_an_existing_name_and_changes_nothing(folder, demo):
     take = make_take(folder, "a", demo)
     (folder / "a.bvh").write_text("")
+    record_written(take, take, "take")
     make_take(folder, "b", demo)
     (folder / "b.bvh").write_text("")
     (folder / "c.bvh").write_text("taken")
+    (folder / "d.journal").write_text("someone else's")
     with pytest.raises(FileExistsError, match="b.ktake"):
         rename_take(take, "b")
     with pytest.raises(FileExistsError, match="c.bvh"):
         rename_take(take, "c")
+    with pytest.raises(FileExistsError, match="d.journal"):
+        rename_take(take, "d")
     for bad in ("", "x/y", ".."):
         with pytest.raises(ValueError):
             rename_take(take, bad)
     assert take.exists() and (folder / "a.bvh").exists() and (folder / "c.bvh").read_text() == "taken"
+    assert journal_path(take).exists() and len(journal.read(take).events) == 1
 
 
-def test_delete_moves_to_the_trash_and_undo_brings_it_back(qtbot, takes, folder, demo, trash_home):
+def test_rename_puts_everything_back_when_the_journal_cannot_be_written(folder, demo, monkeypatch):
+    take = make_take(folder, "a", demo)
+    (folder / "a.bvh").write_text("bvh")
+    record_written(take, take, "take")
+
+    def full_disk(*_args, **_kwargs):
+        raise KinectError("cannot write the journal: No space left on device")
+
+    monkeypatch.setattr(journal, "append", full_disk)
+    with pytest.raises(KinectError, match="No space"):
+        rename_take(take, "b")
+    assert take.exists() and (folder / "a.bvh").exists() and journal_path(take).exists()
+    assert not list(folder.glob("b*"))
+
+
+def test_take_files_are_the_take_its_bvh_and_its_journal(folder, demo):
+    take = make_take(folder, "t", demo)
+    assert take_files(take) == [take]
+    (folder / "t.bvh").write_text("")
+    record_written(take, take, "take")
+    assert take_files(take) == [take, folder / "t.bvh", folder / "t.journal"]
+
+
+def test_delete_moves_to_the_trash_and_undo_brings_it_back(qtbot, pane, folder, demo, trash_home):
     take = make_take(folder, "t1", demo)
     (folder / "t1.bvh").write_text("bvh")
+    record_written(take, take, "take")
     keep = make_take(folder, "t2", demo)
-    takes.refresh()
-    takes.item_for(take).setSelected(True)
-    takes.activateWindow()
-    qtbot.waitUntil(lambda: QApplication.activeWindow() is takes, timeout=3000)
-    takes.setFocus()
-    with qtbot.waitSignal(takes.message, timeout=1000) as said:
-        qtbot.keyClick(takes, Qt.Key.Key_Delete)
+    pane.update_take(take)
+    pane.update_take(keep)
+    pane.select_takes([take])
+    pane.activateWindow()
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is pane, timeout=3000)
+    pane.table.setFocus()
+    with qtbot.waitSignal(pane.message, timeout=1000) as said:
+        qtbot.keyClick(pane.table, Qt.Key.Key_Delete)
     assert "trash" in said.args[0] and "t1.ktake" in said.args[0]
     assert not take.exists() and not (folder / "t1.bvh").exists() and keep.exists()
-    assert takes.takes() == [keep]
+    assert not journal_path(take).exists() and (trash_home / "files" / "t1.journal").exists()
+    assert pane.takes() == [keep]
     assert (trash_home / "files" / "t1.ktake").exists()
-    assert takes.undo_action.isEnabled()
-    takes.undo_action.trigger()
+    assert pane.undo_action.isEnabled()
+    pane.undo_action.trigger()
     assert take.exists() and (folder / "t1.bvh").read_text() == "bvh"
+    assert journal.read(take).files["t1.ktake"].kind == "take"
     assert not (trash_home / "info" / "t1.ktake.trashinfo").exists()
-    assert set(takes.takes()) == {take, keep} and not takes.undo_action.isEnabled()
+    assert set(pane.takes()) == {take, keep} and not pane.undo_action.isEnabled()
 
 
 def test_undo_never_overwrites_a_new_file_of_the_same_name(folder, demo, trash_home):
@@ -161,68 +197,56 @@ def test_undo_never_overwrites_a_new_file_of_the_same_name(folder, demo, trash_h
     assert open_take(take).motion.meta["title"] == "newer"
 
 
-def test_the_take_being_recorded_cannot_be_deleted_or_renamed(qtbot, takes, controller, trash_home):
+def test_the_take_being_recorded_cannot_be_deleted_or_renamed(qtbot, pane, controller, trash_home):
     controller.open_source("demo")
     qtbot.waitUntil(lambda: controller.latest() is not None, timeout=5000)
     controller.start_recording()
     take = controller.take_path
     # Listed by itself once its first frame is written.
-    qtbot.waitUntil(lambda: takes.item_for(take) is not None, timeout=5000)
-    takes.item_for(take).setSelected(True)
-    assert takes.item_for(take).text(5) == "recording…"
-    with qtbot.waitSignal(takes.error, timeout=1000) as error:
-        takes.delete_selected()
+    qtbot.waitUntil(lambda: pane.model.row_of(take) is not None, timeout=5000)
+    pane.select_takes([take])
+    assert pane.cell(take, BVH) == "recording…"
+    with qtbot.waitSignal(pane.error, timeout=1000) as error:
+        pane.delete_selected()
     assert "being recorded" in error.args[0] and take.exists()
-    with qtbot.waitSignal(takes.error, timeout=1000):
-        takes.rename(take, "other")
+    with qtbot.waitSignal(pane.error, timeout=1000):
+        pane.rename(take, "other")
     assert take.exists()
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         controller.stop_recording()
 
 
-def test_convert_from_the_menu_converts_an_unconverted_take(qtbot, takes, controller, folder, demo,
+def test_convert_from_the_menu_converts_an_unconverted_take(qtbot, pane, controller, folder, demo,
                                                           trash_home):
     take = make_take(folder, "t1", demo)
-    takes.refresh()
-    takes.item_for(take).setSelected(True)
-    menu = takes.build_menu()
+    pane.update_take(take)
+    pane.select_takes([take])
+    menu = pane.build_menu()
     labels = [a.text() for a in menu.actions() if a.text()]
-    assert labels[:2] == ["Review", "Convert"] and "Rename…" in labels
-    assert any("Delete" in label for label in labels)
+    assert labels[:2] == ["Review", "Convert"] and "Rename…" in labels and "Export…" in labels
+    assert any("Delete" in label for label in labels) and "Details…" in labels
     convert = next(a for a in menu.actions() if a.text() == "Convert")
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         convert.trigger()
-        assert takes.item_for(take).text(5) in ("converting…", "waiting")
-    qtbot.waitUntil(lambda: takes.item_for(take).text(5) == "2 files", timeout=5000)
-    # Re-convert: the old files go to the trash first, new ones are written.
-    takes.item_for(take).setSelected(True)
-    menu = takes.build_menu()
+        assert pane.cell(take, BVH) in ("converting…", "waiting")
+    qtbot.waitUntil(lambda: pane.cell(take, BVH) == "2 files", timeout=5000)
+    # The conversion checksummed its BVH files into the take's journal.
+    assert {r.kind for r in journal.read(take).files.values()} == {"bvh"}
+    # Re-convert: the old files go to the trash first (the journal forgets them), new ones are written.
+    pane.select_takes([take])
+    menu = pane.build_menu()
     reconvert = next(a for a in menu.actions() if a.text() == "Re-convert")
     with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS):
         reconvert.trigger()
     assert len(bvh_files_of(take)) == 2 and (trash_home / "files" / "t1_dancer1.bvh").exists()
+    qtbot.waitUntil(lambda: pane.entry_for(take) is not None
+                    and pane.entry_for(take).fixity == "unchecked", timeout=5000)
 
 
-def test_name_the_dancers_after_recording(qtbot, takes, folder, demo):
-    take = make_take(folder, "t1", demo)
-    records_before = take.read_bytes()[open_take(take).data_offset:]
-    takes.refresh()
-    assert takes.name_dancers(take, ["Ana", "Luis"])
-    with open_take(take) as t:
-        assert t.motion.meta["body_names"] == ["Ana", "Luis"]
-        assert take.read_bytes()[t.data_offset:] == records_before
-    assert takes.item_for(take).text(1) == "Ana, Luis"
-
-
-def test_the_list_follows_the_takes_folder(qtbot, takes, controller, tmp_path, demo):
+def test_the_list_follows_the_takes_folder(qtbot, pane, controller, tmp_path, demo):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     make_take(elsewhere, "x", demo)
     controller.set_takes_dir(elsewhere)
-    assert takes.takes() == [elsewhere / "x.ktake"]
-
-
-def test_read_entry_of_a_take_without_start_time_uses_the_file_time(folder, demo):
-    take = make_take(folder, "t", demo, mtime=1_000_000)
-    entry = read_entry(take)
-    assert entry.recorded.startswith("1970-01-12") and entry.problem is None
+    qtbot.waitUntil(lambda: pane.takes() == [elsewhere / "x.ktake"], timeout=TIMEOUT_MS)
+    assert pane.library.folder == elsewhere
