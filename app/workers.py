@@ -40,7 +40,7 @@ from typing import Callable
 
 from PySide6 import QtCore, QtWidgets
 from superqt.utils import FunctionWorker, GeneratorWorker, thread_worker
-from superqt.utils._qthreading import WorkerBaseSignals
+from superqt.utils._qthreading import WorkerBase, WorkerBaseSignals
 
 from convert.errors import DancecapError
 from convert.motion import Motion
@@ -183,10 +183,11 @@ class TaskWorker(FunctionWorker):
     :func:`task_worker`)."""
 
     def __init__(self, func: Callable, *args, **kwargs):
+        # WorkerBase's own __init__, for its signals class (FunctionWorker's makes the plain one).
+        WorkerBase.__init__(self, SignalsClass=_TaskSignals)
+        self._func, self._args, self._kwargs = func, args, kwargs
         self._cancel = threading.Event()
         self._per_mille = -1
-        super().__init__(self._call, func, args, kwargs)
-        self.signals = _TaskSignals()
 
     def quit(self) -> None:
         """Ask the function to stop (its ``cancelled()`` turns true); what it returns
@@ -204,9 +205,10 @@ class TaskWorker(FunctionWorker):
             self._per_mille = per_mille
             self.signals.yielded.emit(Progress(per_mille / 1000, what))
 
-    def _call(self, func: Callable, args: tuple, kwargs: dict):
+    def work(self):
         try:
-            return func(*args, progress=self._progress, cancelled=self._cancel.is_set, **kwargs)
+            return self._func(*self._args, progress=self._progress, cancelled=self._cancel.is_set,
+                              **self._kwargs)
         except (DancecapError, OSError):
             raise
         except Exception as exc:  # noqa: BLE001 - a bug must reach the user, not vanish
@@ -228,8 +230,12 @@ def start_worker(worker: GeneratorWorker | FunctionWorker) -> None:
     superqt's own ``start()`` defers to the next pass of the event loop when
     called from the UI thread, so a worker asked to quit right after could
     still begin after its owner stopped waiting; started here, it is in the
-    pool at once and :func:`wait_for_workers` covers it.
+    pool at once and :func:`wait_for_workers` covers it.  As superqt's start()
+    does, the worker is kept alive until its very last signal: its owner may
+    let go of it on ``finished``, while the pool thread still emits after it.
     """
+    WorkerBase._worker_set.add(worker)
+    worker._finished.connect(WorkerBase._set_discard)
     QtCore.QThreadPool.globalInstance().start(worker)
 
 
