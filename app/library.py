@@ -47,14 +47,15 @@ from kinect.library.bag import make_bag
 from kinect.library.export import FORMATS as EXPORT_FORMATS
 from kinect.library.export import plan_export, run_export
 from kinect.errors import KinectError
-from kinect.library.metadata import fold
+from kinect.library.catalogue import SORT_KEYS, _entry, _parse_query
+from kinect.library.metadata import empty as _empty_metadata
 from kinect.take import TAKE_SUFFIX
 
 log = logging.getLogger(__name__)
 
 COLUMNS = ("Title", "Dancers", "Dance", "Place", "Duration", "Recorded", "Fixity", "BVH")
 TITLE, DANCERS, DANCE, PLACE, DURATION, RECORDED, FIXITY, BVH = range(len(COLUMNS))
-# Sorted by the catalogue (its order names); the other columns the model sorts.
+# Sorted by the catalogue (its order names); the BVH column the model sorts.
 CATALOGUE_ORDER = {TITLE: "title", DANCERS: "dancers", DANCE: "dance", DURATION: "duration",
                    RECORDED: "recorded", FIXITY: "fixity"}
 # Cells edited in place: the metadata path each one writes.
@@ -123,12 +124,13 @@ def dancer_labels(entry: Entry) -> list[tuple[str, int]]:
     return [(body_label(slot, by_slot), slot) for slot in dancer_slots(entry)]
 
 
-def bvh_index(folders) -> dict[Path, list[Path]]:
+def bvh_index(folders) -> dict[str, list[Path]]:
     """The BVH files beside each take stem in ``folders``, one listing per folder:
-    ``{folder / stem: [files]}`` as :func:`convert.names.existing_bvh_files` finds
+    ``{"folder/stem": [files]}`` as :func:`convert.names.existing_bvh_files` finds
     them (``stem.bvh`` alone if it exists, else ``stem_dancerK.bvh`` in order)."""
-    found: dict[Path, list[Path]] = {}
+    found: dict[str, list[Path]] = {}
     for folder in folders:
+        folder = Path(folder)
         try:
             names = [e.name for e in os.scandir(folder) if e.name.endswith(BVH_SUFFIX) and e.is_file()]
         except OSError:
@@ -137,46 +139,78 @@ def bvh_index(folders) -> dict[Path, list[Path]]:
         for name in names:
             stem = name[:-len(BVH_SUFFIX)]
             singles.add(stem)
-            number = dancer_number(Path(name))
             head = stem.rpartition("_dancer")[0]
-            if number is not None and head and stem == f"{head}_dancer{number}":
+            number = dancer_number(Path(name)) if head else None
+            if number is not None and stem == f"{head}_dancer{number}":
                 numbered.setdefault(head, []).append((number, folder / name))
         for stem in singles:
-            found[folder / stem] = [folder / f"{stem}{BVH_SUFFIX}"]
+            found[os.path.join(folder, stem)] = [folder / f"{stem}{BVH_SUFFIX}"]
         for stem, files in numbered.items():
             if stem not in singles:
-                found[folder / stem] = [path for _, path in sorted(files)]
+                found[os.path.join(folder, stem)] = [path for _, path in sorted(files)]
     return found
 
 
-class LibraryModel(QtCore.QAbstractTableModel):
-    """The catalogue's takes as a table: :meth:`Library.entries` for a query and an order.
+class PaneCatalogue(Library):
+    """The catalogue as the pane reads it: a search's take paths in their order, then
+    the entries of the rows on screen only (an Entry for each of 10,000 takes costs a
+    third of a second; their paths, a few milliseconds)."""
 
-    ``busy(take)`` says what is happening to a take ("recording…",
-    "converting…", "waiting") or None.  Rows are drawn lazily (only the
-    visible ones), from the entries and one listing of each folder's BVH
-    files.  ``edited(Path)`` follows an in-place edit; ``edit_failed(str)``
-    is a bad value's one line.
+    ORDERS = {**SORT_KEYS, "place": "place_f"}
+
+    def paths(self, query: str = "", *, order: str = "recorded",
+              descending: bool = False) -> list[str]:
+        """The paths of the takes :meth:`Library.entries` would give, in its order
+        (and by place); KinectError for a query that does not parse."""
+        where, params = _parse_query(query)
+        where.append("present = 1")
+        direction = " DESC" if descending else ""
+        sort = ", ".join(f"{c.strip()}{direction}" for c in self.ORDERS[order].split(","))
+        sql = f"SELECT path FROM takes WHERE {' AND '.join(where)} ORDER BY {sort}, path"
+        return [row[0] for row in self._db.execute(sql, params)]
+
+    def entries_of(self, paths: list[str]) -> dict[str, Entry]:
+        """The catalogue's entries of ``paths`` (those it has), by path."""
+        found: dict[str, Entry] = {}
+        for k in range(0, len(paths), 500):  # SQLite's bound on parameters
+            chunk = paths[k:k + 500]
+            sql = f"SELECT * FROM takes WHERE path IN ({', '.join('?' * len(chunk))})"
+            found.update((row["path"], _entry(row)) for row in self._db.execute(sql, chunk))
+        return found
+
+
+class LibraryModel(QtCore.QAbstractTableModel):
+    """The catalogue's takes as a table, for a query and an order (module docstring).
+
+    The rows are the paths of the takes found (:meth:`PaneCatalogue.paths`);
+    an entry is read from the catalogue when its row is first drawn, in
+    blocks of :data:`BLOCK_ROWS`, and the BVH files from one listing of each
+    folder.  ``busy(take)`` says what is happening to a take ("recording…",
+    "converting…", "waiting") or None.  ``edited(Path)`` follows an in-place
+    edit; ``edit_failed(str)`` is a bad value's one line.
     """
 
+    BLOCK_ROWS = 200
     edited = QtCore.Signal(object)
     edit_failed = QtCore.Signal(str)
 
     def __init__(self, busy: Callable[[Path], str | None] = lambda take: None, parent=None):
         super().__init__(parent)
-        self.library: Library | None = None
+        self.library: PaneCatalogue | None = None
         self._busy = busy
-        self._entries: list[Entry] = []
-        self._rows: dict[Path, int] = {}
+        self._paths: list[str] = []
+        self._rows: dict[str, int] = {}
+        self._entries: dict[int, Entry] = {}
         self._cells: dict[int, tuple] = {}
-        self._bvh: dict[Path, list[Path]] = {}
+        self._bvh: dict[str, list[Path]] = {}
+        self._listed: set[str] = set()  # the folders whose BVH files are in _bvh
         self._query = ""
         self._column = RECORDED
         self._descending = True
 
     # -- contents ----------------------------------------------------------------------------
 
-    def set_library(self, library: Library | None) -> None:
+    def set_library(self, library: PaneCatalogue | None) -> None:
         self.library = library
         self.reload()
 
@@ -189,27 +223,28 @@ class LibraryModel(QtCore.QAbstractTableModel):
         KinectError (its one line) and the rows stay as they were."""
         old, self._query = self._query, query
         try:
-            self.reload()
+            self.reload(relist=False)
         except DancecapError:
             self._query = old
             raise
 
-    def reload(self) -> None:
-        """Read the rows from the catalogue again (the catalogue itself is not refreshed)."""
-        entries: list[Entry] = []
+    def reload(self, *, relist: bool = True) -> None:
+        """Read the rows from the catalogue again (the catalogue itself is not
+        refreshed); ``relist`` lists the folders' BVH files again too."""
+        paths: list[str] = []
         if self.library is not None:
-            order = CATALOGUE_ORDER.get(self._column, "recorded")
-            entries = self.library.entries(self._query, order=order, descending=self._descending)
-        bvh = bvh_index({e.path.parent for e in entries})
-        if self._column == PLACE:
-            entries.sort(key=lambda e: fold(e.metadata["place"]), reverse=self._descending)
-        elif self._column == BVH:
-            entries.sort(key=lambda e: len(self._bvh_of(e.path, bvh)), reverse=self._descending)
+            order = CATALOGUE_ORDER.get(self._column, "place" if self._column == PLACE else "path")
+            paths = self.library.paths(self._query, order=order, descending=self._descending)
+        if relist:
+            self._bvh, self._listed = {}, set()
+        self._list_bvh(paths)
+        if self._column == BVH:
+            paths.sort(key=lambda p: len(self._bvh_of(p)), reverse=self._descending)
         self.beginResetModel()
-        self._entries = entries
-        self._rows = {e.path: row for row, e in enumerate(entries)}
+        self._paths = paths
+        self._rows = {p: row for row, p in enumerate(paths)}
+        self._entries.clear()
         self._cells.clear()
-        self._bvh = bvh
         self.endResetModel()
 
     def update_take(self, take: Path) -> bool:
@@ -223,7 +258,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
         except DancecapError:
             self.reload()
             return False
-        row = self._rows.get(take)
+        row = self._rows.get(str(take))
         if row is None:
             self.reload()
         else:
@@ -236,35 +271,59 @@ class LibraryModel(QtCore.QAbstractTableModel):
         self._bvh.update(bvh_index({entry.path.parent}))
         self.dataChanged.emit(self.index(row, 0), self.index(row, len(COLUMNS) - 1))
 
+    def _list_bvh(self, paths: list[str]) -> None:
+        folders = {p.rpartition(os.sep)[0] for p in paths} - self._listed
+        if folders:
+            self._bvh.update(bvh_index(folders))
+            self._listed |= folders
+
     def redraw_states(self) -> None:
         """The BVH column again (a conversion began or ended, a recording started)."""
-        self._bvh = bvh_index({e.path.parent for e in self._entries})
-        self._cells.clear()
-        if self._entries:
-            self.dataChanged.emit(self.index(0, BVH), self.index(len(self._entries) - 1, BVH))
+        self._bvh, self._listed = {}, set()
+        self._list_bvh(self._paths)
+        if self._paths:
+            self.dataChanged.emit(self.index(0, BVH), self.index(len(self._paths) - 1, BVH))
 
-    def entries(self) -> list[Entry]:
-        return list(self._entries)
+    def paths(self) -> list[Path]:
+        """The takes shown, in their order."""
+        return [Path(p) for p in self._paths]
 
     def entry(self, row: int) -> Entry:
-        return self._entries[row]
+        """The entry of ``row``, read from the catalogue with its block of rows."""
+        entry = self._entries.get(row)
+        if entry is None:
+            first = row - row % self.BLOCK_ROWS
+            block = self._paths[first:first + self.BLOCK_ROWS]
+            found = self.library.entries_of(block) if self.library is not None else {}
+            for k, path in enumerate(block, first):
+                if path in found:
+                    self._entries.setdefault(k, found[path])
+            entry = self._entries.get(row)
+            if entry is None:  # gone from the catalogue since the rows were read
+                entry = self._entries[row] = Entry(
+                    path=Path(self._paths[row]), metadata=_empty_metadata(), duration_s=None,
+                    n_frames=None, n_dancers=None, fixity=FIXITY_UNKNOWN,
+                    problem="no longer in the catalogue", n_edits=0, present=False)
+        return entry
+
+    def take(self, row: int) -> Path:
+        return Path(self._paths[row])
 
     def row_of(self, take: Path) -> int | None:
-        return self._rows.get(Path(take).absolute())
+        return self._rows.get(str(Path(take).absolute()))
 
-    def _bvh_of(self, take: Path, index: dict | None = None) -> list[Path]:
-        index = self._bvh if index is None else index
-        stem = take.name[:-len(TAKE_SUFFIX)] if take.name.endswith(TAKE_SUFFIX) else take.stem
-        return index.get(take.parent / stem, [])
+    def _bvh_of(self, take: str) -> list[Path]:
+        stem = take[:-len(TAKE_SUFFIX)] if take.endswith(TAKE_SUFFIX) else os.path.splitext(take)[0]
+        return self._bvh.get(stem, [])
 
     def bvh_files(self, row: int) -> list[Path]:
         """The BVH files of the take in ``row``, as last listed."""
-        return self._bvh_of(self._entries[row].path)
+        return self._bvh_of(self._paths[row])
 
     # -- Qt's model interface ----------------------------------------------------------------
 
     def rowCount(self, parent=QtCore.QModelIndex()) -> int:
-        return 0 if parent.isValid() else len(self._entries)
+        return 0 if parent.isValid() else len(self._paths)
 
     def columnCount(self, parent=QtCore.QModelIndex()) -> int:
         return 0 if parent.isValid() else len(COLUMNS)
@@ -284,7 +343,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
     def _row_cells(self, row: int) -> tuple:
         cells = self._cells.get(row)
         if cells is None:
-            e = self._entries[row]
+            e = self.entry(row)
             labels = dancer_labels(e)
             dancers = ", ".join(label for label, _ in labels) or ("–" if e.problem is None else "")
             tip = str(e.path) if e.problem is None else f"{e.path}\n{e.problem}"
@@ -295,7 +354,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
         return cells
 
     def _state(self, row: int) -> str:
-        entry = self._entries[row]
+        entry = self.entry(row)
         busy = self._busy(entry.path)
         if busy:
             return busy
@@ -312,10 +371,10 @@ class LibraryModel(QtCore.QAbstractTableModel):
         if role == R.DisplayRole:
             return self._state(row) if column == BVH else self._row_cells(row)[0][column]
         if role == R.EditRole:
-            md = self._entries[row].metadata
+            md = self.entry(row).metadata
             return {TITLE: md["title"], DANCE: md["dance"]["name"], PLACE: md["place"]}.get(column)
         if role == PATH_ROLE:
-            return self._entries[row].path
+            return self.take(row)
         if role == DANCERS_ROLE and column == DANCERS:
             return self._row_cells(row)[1]
         if role == R.ToolTipRole:
@@ -327,7 +386,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
         return None
 
     def _tooltip(self, row: int, column: int) -> str:
-        entry = self._entries[row]
+        entry = self.entry(row)
         if column == FIXITY:
             return self.fixity_tooltip(entry)
         if column == BVH:
@@ -350,7 +409,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
                 or index.column() not in EDITABLE or self.library is None):
             return False
         row = index.row()
-        take = self._entries[row].path
+        take = self.take(row)
         try:
             entry = self.library.edit(take, {EDITABLE[index.column()]: value})
         except DancecapError as exc:
@@ -460,11 +519,12 @@ class LibraryPane(QtWidgets.QWidget):
         super().__init__(parent)
         self.controller = controller
         self.settings = settings
-        self.library: Library | None = None
+        self.library: PaneCatalogue | None = None
         self._last_trashed: Trashed | None = None
         self._refresh_worker = None
         self._refresh_again = False
         self._listed_recording: Path | None = None
+        self._folder_stamp: int | None = None  # the takes folder's time when last looked at
         self.last_verify_report: VerifyReport | None = None
         self._task = None  # the verification or export under way
         self._after_task: Callable[[], None] | None = None
@@ -594,11 +654,12 @@ class LibraryPane(QtWidgets.QWidget):
             self._watcher.removePaths(self._watcher.directories())
         if folder.is_dir():
             try:
-                self.library = Library(folder, report=self.notice.emit, refresh=False)
+                self.library = PaneCatalogue(folder, report=self.notice.emit, refresh=False)
             except (DancecapError, OSError) as exc:
                 self.error.emit(error_line(exc, folder))
             else:
                 self._watcher.addPath(str(folder))
+                self._folder_stamp = folder.stat().st_mtime_ns
         else:
             # Not made yet (it is, with the first take): watch for it where it will appear.
             parent = next((p for p in folder.absolute().parents if p.is_dir()), None)
@@ -655,7 +716,16 @@ class LibraryPane(QtWidgets.QWidget):
         if self._refresh_again and not self._closing:
             self.refresh()
 
-    def _folder_changed(self, _path: str) -> None:
+    def _folder_changed(self, path: str) -> None:
+        # The catalogue's own writes (its WAL) are changes too: only a file added, removed
+        # or renamed, which changes the folder's own time, is worth a refresh.
+        try:
+            stamp = os.stat(path).st_mtime_ns
+        except OSError:
+            stamp = None
+        if self.library is not None and stamp is not None and stamp == self._folder_stamp:
+            return
+        self._folder_stamp = stamp
         self._watch_timer.start()
 
     def _reload(self) -> None:
@@ -746,7 +816,7 @@ class LibraryPane(QtWidgets.QWidget):
 
     def takes(self) -> list[Path]:
         """The takes shown, in their order."""
-        return [e.path for e in self.model.entries()]
+        return self.model.paths()
 
     def entry_for(self, take: Path) -> Entry | None:
         row = self.model.row_of(take)
@@ -759,7 +829,7 @@ class LibraryPane(QtWidgets.QWidget):
 
     def selected_takes(self) -> list[Path]:
         rows = sorted({i.row() for i in self.table.selectionModel().selectedRows()})
-        return [self.model.entry(r).path for r in rows]
+        return [self.model.take(r) for r in rows]
 
     def select_takes(self, takes: list[Path]) -> None:
         self._select([Path(t).absolute() for t in takes],

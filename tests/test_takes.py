@@ -250,3 +250,16 @@ def test_the_list_follows_the_takes_folder(qtbot, pane, controller, tmp_path, de
     controller.set_takes_dir(elsewhere)
     qtbot.waitUntil(lambda: pane.takes() == [elsewhere / "x.ktake"], timeout=TIMEOUT_MS)
     assert pane.library.folder == elsewhere
+
+
+def test_the_panes_listing_of_bvh_files_agrees_with_the_names_convention(folder):
+    from app.library import bvh_index
+    from convert.names import existing_bvh_files
+
+    names = ["a.bvh", "a_dancer1.bvh", "b_dancer1.bvh", "b_dancer2.bvh", "b_dancer10.bvh",
+             "c_dancer01.bvh", "d_dancer.bvh", "e_dancer2_dancer1.bvh", "f_dancer3.bvh.bak"]
+    for name in names:
+        (folder / name).write_text("")
+    index = bvh_index([folder])
+    for stem in ("a", "b", "c", "d", "e", "e_dancer2", "f", "missing"):
+        assert index.get(str(folder / stem), []) == existing_bvh_files(folder, stem), stem
