@@ -313,6 +313,17 @@ def test_a_bad_value_in_the_details_is_said_and_nothing_is_saved(qtbot, pane, li
     assert pane.entry_for(take).metadata["place"] == "Studio 3"
 
 
+def test_enter_reviews_the_current_take(qtbot, pane, library):
+    take = library["salsa"]
+    pane.table.setCurrentIndex(pane.model.index(pane.model.row_of(take), DURATION))
+    pane.activateWindow()
+    qtbot.waitUntil(lambda: QtWidgets.QApplication.activeWindow() is pane, timeout=3000)
+    pane.table.setFocus()
+    with qtbot.waitSignal(pane.review_requested, timeout=1000) as asked:
+        qtbot.keyClick(pane.table, Qt.Key.Key_Return)
+    assert asked.args == [take]
+
+
 def test_double_click_on_the_dancers_opens_the_details(qtbot, pane, library):
     take = library["solo"]
     pane.table.doubleClicked.emit(pane.model.index(pane.model.row_of(take), DANCERS))
@@ -578,3 +589,43 @@ def test_an_archival_package_of_the_selected_takes_validates(qtbot, pane, librar
     answer_next_box("Cancel")
     assert not pane.start_export([library["jota"]], bag_dir, bag=True, **EXPORT)
     bagit.Bag(str(bag_dir)).validate()
+
+
+# -- a real recording, end to end ------------------------------------------------------------------
+
+def test_a_take_recorded_from_a_dataset_file_is_catalogued_converted_verified_and_caught(
+        qtbot, open_pane, controller, folder, data_dir):
+    """Record from an MSRC-12 file as the app does, and follow the take through the pane:
+    its source and credits in the details, its BVH files checksummed, Verify ok, then
+    a changed byte caught."""
+    source = sorted((data_dir / "msrc-12").glob("*.csv"))[0]
+    pane = open_pane()
+    controller.open_source(source)
+    qtbot.waitUntil(lambda: controller.latest() is not None, timeout=10_000)
+    controller.set_take_info(title="Gesture study")
+    controller.start_recording()
+    qtbot.waitUntil(lambda: controller.recording_frames >= 45, timeout=20_000)
+    take = controller.take_path
+    with qtbot.waitSignal(controller.conversion_finished, timeout=120_000):
+        controller.stop_recording()
+    qtbot.waitUntil(lambda: pane.cell(take, BVH) == "1 file" and not pane.refreshing,
+                    timeout=TIMEOUT_MS)
+    entry = pane.entry_for(take)
+    assert entry.title == "Gesture study" and entry.metadata["source"]
+    assert "MSRC-12" in entry.metadata["credits"]
+    dialog = pane.details(take)
+    assert "Fothergill" in dialog.texts["credits"].toPlainText()
+    dialog.reject()
+    kinds = sorted(f["kind"] for f in pane.library.files(take))
+    assert "bvh" in kinds
+    pane.verify()
+    wait_for_task(qtbot, pane)
+    assert pane.cell(take, FIXITY) == "ok"
+    bvh = pane.model.bvh_files(pane.model.row_of(take))[0]
+    data = bytearray(bvh.read_bytes())
+    data[len(data) // 2] ^= 0x20
+    bvh.write_bytes(bytes(data))
+    pane.verify()
+    wait_for_task(qtbot, pane)
+    assert pane.cell(take, FIXITY) == "changed"
+    assert pane.last_verify_report.changed == [bvh]
