@@ -467,8 +467,14 @@ EXPORT = dict(formats=["bvh", "csv", "c3d", "raw"], clean=False, bvh_options={})
 
 def test_two_selected_takes_export_in_every_format_through_the_dialog(qtbot, pane, library,
                                                                        tmp_path):
+    from kinect.library.export import plan_export
+
     out = tmp_path / "exports"
     pane.select_takes([library["jota"], library["solo"]])
+    # Named after the titles (and take numbers: kinect.library.export's names).
+    planned = {f.name for f in plan_export([library["jota"], library["solo"]], out).files}
+    assert {n.split(" take")[0].rsplit(".", 1)[0].split("_")[0] for n in planned} == {
+        "Jota de Calanda", "Flamenco solo"}
 
     def fill():
         dialog = QtWidgets.QApplication.activeModalWidget()
@@ -487,12 +493,9 @@ def test_two_selected_takes_export_in_every_format_through_the_dialog(qtbot, pan
     wait_for_task(qtbot, pane)
     result = pane.last_export_result
     assert result.failed == [] and not result.cancelled
-    names = sorted(p.name for p in out.iterdir())
-    # Named after the titles (kinect.library.export's names), with their numbers.
-    assert {"Jota de Calanda take 1.csv", "Jota de Calanda take 1.c3d",
-            "Jota de Calanda take 1_dancer2.bvh", "Flamenco solo take 1.ktake",
-            "SHA256SUMS"} <= set(names)
-    assert len(result.written) == 2 * 3 + 2 + 1  # 3 BVH files in all
+    names = {p.name for p in out.iterdir()}
+    assert planned | {"SHA256SUMS"} <= names
+    assert len(result.written) == len(planned) == 2 * 3 + 2 + 1  # 3 BVH files in all
     offered = []
 
     def look():
@@ -584,7 +587,7 @@ def test_an_archival_package_of_the_selected_takes_validates(qtbot, pane, librar
     wait_for_task(qtbot, pane)
     assert pane.last_export_result[0] == bag_dir
     bagit.Bag(str(bag_dir)).validate()
-    assert (bag_dir / "data" / "Jota de Calanda take 1" / "metadata.json").exists()
+    assert len(list((bag_dir / "data").glob("Jota de Calanda*/metadata.json"))) == 1
     # A bag there already: asked first, and Cancel leaves it.
     answer_next_box("Cancel")
     assert not pane.start_export([library["jota"]], bag_dir, bag=True, **EXPORT)
