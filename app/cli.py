@@ -26,6 +26,7 @@ from convert.motion import Motion
 from convert.names import dancer_number
 from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
+from app.paths import keeps_journal
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from kinect.recordings import FORMATS, open_recording, sniff
 
@@ -316,7 +317,20 @@ def cmd_convert(args) -> int:
             cleaned = f"; cleanup: {r.cleanup.summary()}" if r.cleanup is not None else "; no cleanup"
             print(f"wrote {r.path} ({r.frames} frames at {1 / r.frame_time_s:g} fps, {args.method}, "
                   f"{args.profile}, {args.units}; {r.report.summary()}{cleaned})", file=sys.stderr)
+        if motion.meta.get("format") == "ktake" and keeps_journal(path):
+            _record_fixity(path, [r.path for r in results])
     return EXIT_OK
+
+
+def _record_fixity(take: Path, files: list[Path]) -> None:
+    """The files' SHA-256 into the take's journal; a failure costs the record, not the files."""
+    from kinect.library import record_written
+
+    for file in files:
+        try:
+            record_written(take, file, "bvh")
+        except DancecapError as exc:
+            _warn(f"{exc} (the checksum of {file.name} is not recorded)")
 
 
 def cmd_check(args) -> int:

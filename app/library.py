@@ -47,7 +47,6 @@ from kinect.library.bag import make_bag
 from kinect.library.export import FORMATS as EXPORT_FORMATS
 from kinect.library.export import plan_export, run_export
 from kinect.errors import KinectError
-from kinect.library.catalogue import SORT_KEYS, _entry, _parse_query
 from kinect.library.metadata import empty as _empty_metadata
 from kinect.take import TAKE_SUFFIX
 
@@ -111,10 +110,10 @@ def title_text(entry: Entry) -> str:
 
 
 def dancer_slots(entry: Entry) -> list[int]:
-    """The body slots the Dancers cell lists: every named dancer's, and as many more
-    from slot 0 as the take holds dancers."""
+    """The body slots the Dancers cell lists: every slot a dancer occupies, and every
+    named dancer's."""
     named = {d["slot"] for d in entry.metadata["dancers"] if d["name"]}
-    return sorted(named | set(range(entry.n_dancers or 0)))
+    return sorted(named | set(entry.dancer_slots))
 
 
 def dancer_labels(entry: Entry) -> list[tuple[str, int]]:
@@ -151,38 +150,10 @@ def bvh_index(folders) -> dict[str, list[Path]]:
     return found
 
 
-class PaneCatalogue(Library):
-    """The catalogue as the pane reads it: a search's take paths in their order, then
-    the entries of the rows on screen only (an Entry for each of 10,000 takes costs a
-    third of a second; their paths, a few milliseconds)."""
-
-    ORDERS = {**SORT_KEYS, "place": "place_f"}
-
-    def paths(self, query: str = "", *, order: str = "recorded",
-              descending: bool = False) -> list[str]:
-        """The paths of the takes :meth:`Library.entries` would give, in its order
-        (and by place); KinectError for a query that does not parse."""
-        where, params = _parse_query(query)
-        where.append("present = 1")
-        direction = " DESC" if descending else ""
-        sort = ", ".join(f"{c.strip()}{direction}" for c in self.ORDERS[order].split(","))
-        sql = f"SELECT path FROM takes WHERE {' AND '.join(where)} ORDER BY {sort}, path"
-        return [row[0] for row in self._db.execute(sql, params)]
-
-    def entries_of(self, paths: list[str]) -> dict[str, Entry]:
-        """The catalogue's entries of ``paths`` (those it has), by path."""
-        found: dict[str, Entry] = {}
-        for k in range(0, len(paths), 500):  # SQLite's bound on parameters
-            chunk = paths[k:k + 500]
-            sql = f"SELECT * FROM takes WHERE path IN ({', '.join('?' * len(chunk))})"
-            found.update((row["path"], _entry(row)) for row in self._db.execute(sql, chunk))
-        return found
-
-
 class LibraryModel(QtCore.QAbstractTableModel):
     """The catalogue's takes as a table, for a query and an order (module docstring).
 
-    The rows are the paths of the takes found (:meth:`PaneCatalogue.paths`);
+    The rows are the paths of the takes found (:meth:`Library.paths`);
     an entry is read from the catalogue when its row is first drawn, in
     blocks of :data:`BLOCK_ROWS`, and the BVH files from one listing of each
     folder.  ``busy(take)`` says what is happening to a take ("recording…",
@@ -196,7 +167,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
 
     def __init__(self, busy: Callable[[Path], str | None] = lambda take: None, parent=None):
         super().__init__(parent)
-        self.library: PaneCatalogue | None = None
+        self.library: Library | None = None
         self._busy = busy
         self._paths: list[str] = []
         self._rows: dict[str, int] = {}
@@ -210,7 +181,7 @@ class LibraryModel(QtCore.QAbstractTableModel):
 
     # -- contents ----------------------------------------------------------------------------
 
-    def set_library(self, library: PaneCatalogue | None) -> None:
+    def set_library(self, library: Library | None) -> None:
         self.library = library
         self.reload()
 
@@ -519,7 +490,7 @@ class LibraryPane(QtWidgets.QWidget):
         super().__init__(parent)
         self.controller = controller
         self.settings = settings
-        self.library: PaneCatalogue | None = None
+        self.library: Library | None = None
         self._last_trashed: Trashed | None = None
         self._refresh_worker = None
         self._refresh_again = False
@@ -654,7 +625,7 @@ class LibraryPane(QtWidgets.QWidget):
             self._watcher.removePaths(self._watcher.directories())
         if folder.is_dir():
             try:
-                self.library = PaneCatalogue(folder, report=self.notice.emit, refresh=False)
+                self.library = Library(folder, report=self.notice.emit, refresh=False)
             except (DancecapError, OSError) as exc:
                 self.error.emit(error_line(exc, folder))
             else:

@@ -33,3 +33,15 @@ def takes_folder() -> Path:
     except (configparser.Error, OSError, UnicodeDecodeError):
         value = ""
     return Path(value) if value and os.path.isabs(value) else default_output_dir()
+
+
+def keeps_journal(take: str | os.PathLike) -> bool:
+    """Whether files made from ``take`` are checksummed into its journal: every take
+    but the bundled demo, which is part of the installed program (often read-only,
+    and shared by every user)."""
+    from resources import DEMO_TAKE
+
+    try:
+        return not Path(take).resolve().samefile(DEMO_TAKE)
+    except OSError:
+        return True

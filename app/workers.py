@@ -45,6 +45,7 @@ from superqt.utils._qthreading import WorkerBase, WorkerBaseSignals
 from convert.errors import DancecapError
 from convert.motion import Motion
 from convert.pipeline import convert_steps
+from app.paths import keeps_journal
 from kinect.library import record_written
 from kinect.recordings import open_recording
 from kinect.take import TAKE_SUFFIX
@@ -151,12 +152,15 @@ def conversion_worker(recording: Motion | str | os.PathLike, out: str | os.PathL
     (method, profile, units, fps, rotation_order); existing files are
     replaced only with ``overwrite``.  Each BVH file written is checksummed
     into the journal of ``fixity_take`` (default: ``recording`` itself when
-    it is a take file), so the library knows it for what it was written as.
+    it is a take file; never the bundled demo's), so the library knows it for
+    what it was written as.
     """
     if not isinstance(recording, Motion):
         recording = Path(recording)
         if fixity_take is None and recording.name.endswith(TAKE_SUFFIX):
             fixity_take = recording
+    if fixity_take is not None and not keeps_journal(fixity_take):
+        fixity_take = None
     return _convert(recording, Path(out), name, dict(options), overwrite,
                     None if fixity_take is None else Path(fixity_take))
 

@@ -453,3 +453,51 @@ def test_a_take_recorded_from_a_dataset_keeps_its_source_and_credits(tmp_path, d
     assert md["source"].startswith("MSRC-12: ") and md["source"].endswith("P1_1_1_p06.csv")
     assert "Fothergill" in md["credits"] and "CHI 2012" in md["credits"]
     assert md["notes"] == ""  # the dataset's credits are not the take's own notes
+
+
+def test_a_version_1_catalogue_is_migrated_and_its_rows_filled(library_dir):
+    """Version 2 added the dancers' body slots and the UTC recording time: the
+    migration adds the columns and rereads the rows indexed before."""
+    from kinect.library.catalogue import MIGRATIONS
+
+    db = sqlite3.connect(library_dir / CATALOGUE_NAME)
+    for statement in MIGRATIONS[1].split(";"):
+        if statement.strip():
+            db.execute(statement)
+    take = library_dir / "a.ktake"
+    st = take.stat()
+    md = md_.empty()
+    md["title"] = "From version 1"
+    db.execute("INSERT INTO takes (path, size, mtime_ns, metadata, title) VALUES (?, ?, ?, ?, ?)",
+               (str(take), st.st_size, st.st_mtime_ns, json.dumps(md), md["title"]))
+    db.execute("PRAGMA user_version = 1")
+    db.commit()
+    db.close()
+    with Library(library_dir) as lib:
+        entry = lib.entry(take)
+        assert entry.dancer_slots == (0, 1)
+        assert entry.title != "From version 1"  # reread from the file, the source of truth
+        assert lib.paths(order="path") == [str(take), str(library_dir / "b.ktake")]
+        assert set(lib.entries_of([str(take)])) == {str(take)}
+    db = sqlite3.connect(library_dir / CATALOGUE_NAME)
+    assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 2
+
+
+def test_recording_order_is_by_the_instant_not_the_local_clock(library_dir):
+    with Library(library_dir) as lib:
+        # 10:00 in Madrid is before 09:30 in London on the same day.
+        lib.edit(library_dir / "a.ktake", {"recorded_at": "2026-12-15T10:00:00+01:00"})
+        lib.edit(library_dir / "b.ktake", {"recorded_at": "2026-12-15T09:30:00+00:00"})
+        assert [Path(p).name for p in lib.paths(order="recorded")] == ["a.ktake", "b.ktake"]
+
+
+def test_cli_convert_records_the_bvh_checksums_but_never_beside_the_demo(library_dir, tmp_path):
+    take = library_dir / "a.ktake"
+    assert main(["convert", str(take)]) == 0
+    files = journals.read(take).files
+    assert sorted(files) == ["a_dancer1.bvh", "a_dancer2.bvh"]
+    for name, record in files.items():
+        assert record.kind == "bvh" and record.sha256 == sha256_file(library_dir / name)[0]
+    # The bundled demo is part of the program: no journal is written beside it.
+    assert main(["convert", "demo", "-o", str(tmp_path / "out") + "/"]) == 0
+    assert not journal_path(DEMO_TAKE).exists()

@@ -30,8 +30,11 @@ import sqlite3
 import stat
 import time
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable, Iterable
+
+import numpy as np
 
 from convert.errors import DancecapError
 from kinect.errors import KinectError
@@ -43,7 +46,7 @@ from kinect.take import TAKE_SUFFIX, open_take
 CATALOGUE_NAME = "dancecap-catalogue.sqlite"
 # Who the journal says numbered a take that was recorded without a number.
 CATALOGUE_EDITOR = "dancecap catalogue"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 # Files the catalogue keeps no checksum of: its own, and the journals (the record itself).
 _OWN_SUFFIXES = (CATALOGUE_NAME, CATALOGUE_NAME + "-wal", CATALOGUE_NAME + "-shm",
                  CATALOGUE_NAME + "-journal")
@@ -88,13 +91,26 @@ CREATE TABLE files (
 CREATE INDEX files_path ON files (path);
 """
 
+# Version 2 adds the occupied body slots and the recording time in UTC (takes
+# recorded under different UTC offsets sort by when they happened); the rows
+# indexed before are reread at the next refresh to fill them.
+_SCHEMA_V2 = """
+ALTER TABLE takes ADD COLUMN dancer_slots TEXT NOT NULL DEFAULT '[]';
+ALTER TABLE takes ADD COLUMN recorded_utc TEXT NOT NULL DEFAULT '';
+CREATE INDEX takes_recorded_utc ON takes (recorded_utc);
+UPDATE takes SET size = NULL
+"""
+
 # version -> the SQL that brings a catalogue of version - 1 to it.
-MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1}
+MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1, 2: _SCHEMA_V2}
 
 _FILTERS = {"dancer": "dancers_f", "dance": "dance_f", "place": "place_f", "title": "title_f",
             "tag": "tags_f", "by": "by_f"}
-SORT_KEYS = {"recorded": "recorded_at", "title": "title_f, take_number", "duration": "duration_s",
-             "dance": "dance_f", "dancers": "dancers_f", "fixity": "fixity", "path": "path"}
+SORT_KEYS = {"recorded": "recorded_utc", "title": "title_f, take_number", "duration": "duration_s",
+             "dance": "dance_f", "dancers": "dancers_f", "place": "place_f", "fixity": "fixity",
+             "path": "path"}
+# refresh() commits after this many takes reread, so an edit elsewhere never waits long.
+_REFRESH_BATCH = 100
 
 
 @dataclass(frozen=True)
@@ -110,6 +126,7 @@ class Entry:
     problem: str | None
     n_edits: int
     present: bool
+    dancer_slots: tuple[int, ...] = ()  # the body slots a dancer occupies in some frame
 
     @property
     def title(self) -> str:
@@ -122,7 +139,8 @@ class Entry:
     def to_json(self) -> dict:
         return {"path": str(self.path), **self.metadata, "duration_s": self.duration_s,
                 "frames": self.n_frames, "dancers_seen": self.n_dancers, "fixity": self.fixity,
-                "edits": self.n_edits, "problem": self.problem, "present": self.present}
+                "edits": self.n_edits, "problem": self.problem, "present": self.present,
+                "dancer_slots": list(self.dancer_slots)}
 
 
 @dataclass
@@ -288,18 +306,20 @@ class Library:
         known = {r["path"]: r for r in self._db.execute(
             "SELECT id, path, size, mtime_ns, journal_size, journal_mtime_ns, present FROM takes")}
         paths = self.take_paths()
-        reread = 0
+        stale = []
+        for path in paths:
+            stamp = _stamp(path) + _stamp(journals.journal_path(path))
+            row = known.pop(str(path), None)
+            if row is None or not row["present"] or stamp != (
+                    row["size"], row["mtime_ns"], row["journal_size"], row["journal_mtime_ns"]):
+                stale.append((path, stamp))
+        for k in range(0, len(stale), _REFRESH_BATCH):
+            with self._db:
+                self._db.execute("BEGIN IMMEDIATE")
+                for path, stamp in stale[k:k + _REFRESH_BATCH]:
+                    self._index(path, stamp)
         with self._db:
             self._db.execute("BEGIN IMMEDIATE")
-            for path in paths:
-                key = str(path)
-                stamp = _stamp(path) + _stamp(journals.journal_path(path))
-                row = known.pop(key, None)
-                if row is not None and row["present"] and stamp == (
-                        row["size"], row["mtime_ns"], row["journal_size"], row["journal_mtime_ns"]):
-                    continue
-                self._index(path, stamp)
-                reread += 1
             gone = [r["id"] for r in known.values() if r["present"]]
             for take_id in gone:
                 self._db.execute("UPDATE takes SET present = 0, fixity = ? WHERE id = ? AND "
@@ -307,7 +327,7 @@ class Library:
                                  (FIXITY_MISSING, take_id, take_id))
                 # A take never checksummed and now gone leaves nothing to watch for.
                 self._db.execute("DELETE FROM takes WHERE id = ? AND present = 1", (take_id,))
-        return RefreshReport(len(paths), reread, len(gone))
+        return RefreshReport(len(paths), len(stale), len(gone))
 
     def rebuild(self) -> RefreshReport:
         """Forget everything and index the folder again from the take files alone."""
@@ -320,12 +340,15 @@ class Library:
     def _index(self, path: Path, stamp: tuple) -> None:
         problem = None
         duration_s = n_frames = n_dancers = None
+        slots: list[int] = []
         header_meta: dict = {}
         try:
             with open_take(path) as take:
                 motion = take.motion
                 header_meta = motion.meta
                 duration_s, n_frames, n_dancers = motion.duration_s, motion.n_frames, motion.bodies_seen
+                if n_frames:
+                    slots = [int(k) for k in np.flatnonzero((motion.body_ids != 0).any(axis=0))]
         except (DancecapError, OSError) as exc:
             problem = str(exc)
             self.report(problem)
@@ -358,7 +381,8 @@ class Library:
             dancers_f=md_.fold(" ".join(d["name"] for d in md["dancers"])),
             dance_f=md_.fold(" ".join(md["dance"].values())), place_f=md_.fold(md["place"]),
             tags_f=md_.fold(" ".join(md["tags"])), by_f=md_.fold(md["recorded_by"]),
-            n_edits=n_edits, problem=problem,
+            n_edits=n_edits, problem=problem, dancer_slots=json.dumps(slots),
+            recorded_utc=_utc(md["recorded_at"]),
             fixity=FIXITY_UNCHECKED if files else FIXITY_UNKNOWN)
         if row is None:
             cols = ", ".join(values)
@@ -410,16 +434,24 @@ class Library:
     def entries(self, query: str = "", *, order: str = "recorded", descending: bool = False,
                 include_gone: bool = False) -> list[Entry]:
         """The takes matching ``query`` (see the module docstring), sorted by ``order``."""
-        where, params = _parse_query(query)
-        if not include_gone:
-            where.append("present = 1")
-        if order not in SORT_KEYS:
-            raise KinectError(f"cannot sort by {order!r} (choose from {', '.join(SORT_KEYS)})")
-        direction = " DESC" if descending else ""
-        sort = ", ".join(f"{c.strip()}{direction}" for c in SORT_KEYS[order].split(","))
-        sql = (f"SELECT * FROM takes {'WHERE ' + ' AND '.join(where) if where else ''} "
-               f"ORDER BY {sort}, path")
+        sql, params = _select("*", query, order, descending, include_gone)
         return [_entry(r) for r in self._db.execute(sql, params)]
+
+    def paths(self, query: str = "", *, order: str = "recorded", descending: bool = False) -> list[str]:
+        """The paths :meth:`entries` would give, in its order: a few milliseconds for
+        10,000 takes, where their entries take a third of a second (a view reads
+        the entries of the rows it shows with :meth:`entries_of`)."""
+        sql, params = _select("path", query, order, descending, False)
+        return [r[0] for r in self._db.execute(sql, params)]
+
+    def entries_of(self, paths: list[str]) -> dict[str, Entry]:
+        """The entries of ``paths`` (those the catalogue has), by path."""
+        found: dict[str, Entry] = {}
+        for k in range(0, len(paths), 500):  # below SQLite's bound on parameters
+            chunk = paths[k:k + 500]
+            sql = f"SELECT * FROM takes WHERE path IN ({', '.join('?' * len(chunk))})"
+            found.update((r["path"], _entry(r)) for r in self._db.execute(sql, chunk))
+        return found
 
     def entry(self, take: str | os.PathLike) -> Entry:
         """The catalogue's entry for ``take`` (reindexed first if its files changed)."""
@@ -618,7 +650,31 @@ def _entry(row) -> Entry:
     return Entry(path=Path(row["path"]), metadata=json.loads(row["metadata"]),
                  duration_s=row["duration_s"], n_frames=row["n_frames"], n_dancers=row["n_dancers"],
                  fixity=row["fixity"], problem=row["problem"], n_edits=row["n_edits"],
-                 present=bool(row["present"]))
+                 present=bool(row["present"]), dancer_slots=tuple(json.loads(row["dancer_slots"])))
+
+
+def _select(columns: str, query: str, order: str, descending: bool, include_gone: bool
+            ) -> tuple[str, list]:
+    """The SQL of a search (see the module docstring) and its parameters."""
+    where, params = _parse_query(query)
+    if not include_gone:
+        where.append("present = 1")
+    if order not in SORT_KEYS:
+        raise KinectError(f"cannot sort by {order!r} (choose from {', '.join(SORT_KEYS)})")
+    direction = " DESC" if descending else ""
+    sort = ", ".join(f"{c.strip()}{direction}" for c in SORT_KEYS[order].split(","))
+    return (f"SELECT {columns} FROM takes {'WHERE ' + ' AND '.join(where) if where else ''} "
+            f"ORDER BY {sort}, path", params)
+
+
+def _utc(recorded_at: str) -> str:
+    """The recording time in UTC, as sortable text ("" when unknown)."""
+    if not recorded_at:
+        return ""
+    try:
+        return datetime.fromisoformat(recorded_at).astimezone(timezone.utc).isoformat()
+    except ValueError:
+        return ""
 
 
 def _like(text: str) -> str:
