@@ -501,3 +501,17 @@ def test_cli_convert_records_the_bvh_checksums_but_never_beside_the_demo(library
     # The bundled demo is part of the program: no journal is written beside it.
     assert main(["convert", "demo", "-o", str(tmp_path / "out") + "/"]) == 0
     assert not journal_path(DEMO_TAKE).exists()
+
+
+def test_exports_and_bags_inside_the_library_are_not_takes(library_dir, capsys):
+    lib = ["--library", str(library_dir)]
+    assert main(["export", str(library_dir / "a.ktake"), "--to", str(library_dir / "exports"),
+                 "--format", "raw,csv", *lib]) == 0
+    assert main(["export", str(library_dir / "b.ktake"), "--bag", str(library_dir / "bag"),
+                 "--format", "raw", *lib]) == 0
+    with Library(library_dir) as library:
+        assert sorted(p.name for p in library.take_paths()) == ["a.ktake", "b.ktake"]
+        report = library.verify()
+    # Only the two takes copied in by hand have no checksum: nothing of the exports is unknown.
+    assert report.clean and report.unknown == [library_dir / "a.ktake", library_dir / "b.ktake"]
+    assert any(p.parent.name == "exports" for p in report.ok)  # the exports' checksums

@@ -50,6 +50,8 @@ SCHEMA_VERSION = 2
 # Files the catalogue keeps no checksum of: its own, and the journals (the record itself).
 _OWN_SUFFIXES = (CATALOGUE_NAME, CATALOGUE_NAME + "-wal", CATALOGUE_NAME + "-shm",
                  CATALOGUE_NAME + "-journal")
+# A folder holding one of these is an export (kinect.library.export) or a BagIt bag.
+_EXPORT_MARKERS = {"dancecap-export.json", "bagit.txt"}
 # A folder with more takes than this is not a dance archive but a mistake (a
 # library pointed at "/"): stop walking rather than index the disk.
 MAX_TAKES = 1_000_000
@@ -288,11 +290,20 @@ class Library:
 
     # -- indexing ---------------------------------------------------------------------------
 
-    def take_paths(self) -> list[Path]:
-        """Every take file under the folder (hidden folders skipped), sorted."""
-        found: list[Path] = []
+    def _walk(self):
+        """``os.walk`` of the library, without hidden folders and without export
+        folders and bags: the copies of takes there are exports, not takes."""
         for root, dirs, files in os.walk(self.folder):
+            if Path(root) != self.folder and (_EXPORT_MARKERS & set(files)):
+                dirs[:] = []
+                continue
             dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+            yield root, files
+
+    def take_paths(self) -> list[Path]:
+        """Every take file under the folder (hidden folders, exports and bags skipped), sorted."""
+        found: list[Path] = []
+        for root, files in self._walk():
             for name in files:
                 if name.endswith(TAKE_SUFFIX) and not name.startswith("."):
                     found.append(Path(root) / name)
@@ -596,8 +607,7 @@ class Library:
 
     def _all_files(self) -> list[Path]:
         out = []
-        for root, dirs, files in os.walk(self.folder):
-            dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        for root, files in self._walk():
             for name in sorted(files):
                 if name.startswith(".") or name.endswith(journals.JOURNAL_SUFFIX) or name.startswith(
                         CATALOGUE_NAME):
