@@ -123,7 +123,7 @@ def test_csv_of_the_demo_and_a_real_recording(tmp_path, demo, msrc12):
 
 
 def test_csv_reads_with_pandas_as_is(tmp_path, demo):
-    pd = pytest.importorskip("pandas", reason="pandas is not a dancecap dependency")
+    pd = pytest.importorskip("pandas", reason="pandas (a test dependency: pip install -e .[test]) is missing")
     write_csv(_three_slot_motion(), tmp_path / "t.csv")
     df = pd.read_csv(tmp_path / "t.csv")
     assert list(df.columns) == list(CSV_COLUMNS)
