@@ -171,6 +171,9 @@ class FrameSource(abc.ABC):
         # (consumer, its put, its put_wait or None), resolved once when added.
         self._consumers: tuple[tuple[FrameConsumer, Callable, Callable | None], ...] = ()
         self._listeners: tuple[StatusListener, ...] = ()
+        # Image consumers (kinect.images): (consumer, its put, its put_wait or None).
+        self._image_consumers: tuple[tuple[object, Callable, Callable | None], ...] = ()
+        self._images_dropped = 0
         self._stop_event = threading.Event()
         # Set by stop() and by subclass controls (seek, pause, ...) to cut a _wait short.
         self._wakeup = threading.Event()
@@ -202,6 +205,55 @@ class FrameSource(abc.ABC):
     def _run(self) -> None:
         """Produce frames until :attr:`_stopping` is set or there are no more."""
 
+    # -- images (kinect.images) ------------------------------------------------------
+
+    @property
+    def image_kinds(self) -> tuple[str, ...]:
+        """The images this source delivers besides skeletons ("depth", "color"); none by default."""
+        return ()
+
+    def camera(self, kind: str):
+        """The :class:`kinect.images.CameraModel` of the ``kind`` stream."""
+        raise KinectError(f"{self._name} has no {kind} image")
+
+    @property
+    def images_dropped(self) -> int:
+        """Images a full image consumer refused (a live source never waits for one)."""
+        with self._status_lock:
+            return self._images_dropped
+
+    def add_image_consumer(self, consumer) -> None:
+        """Hand every :class:`kinect.images.ImageFrame` to ``consumer`` (its ``put``, or
+        ``put_wait`` for a replay, as for skeleton frames)."""
+        entry = (consumer, consumer.put, getattr(consumer, "put_wait", None))
+        with self._status_lock:
+            self._image_consumers = (*self._image_consumers, entry)
+
+    def remove_image_consumer(self, consumer) -> None:
+        with self._status_lock:
+            self._image_consumers = tuple(c for c in self._image_consumers if c[0] is not consumer)
+
+    def _deliver_image(self, image) -> None:
+        """Hand ``image`` to every image consumer by this source's rule (:attr:`live`).
+
+        Images never hold up skeletons: a live source drops (and counts) an
+        image a consumer refuses.
+        """
+        stop = None if self.live else self._stop_event
+        dropped = 0
+        for consumer, put, put_wait in self._image_consumers:
+            try:
+                if stop is not None and put_wait is not None:
+                    put_wait(image, stop)
+                    continue
+                dropped += not put(image)
+            except Exception as exc:
+                raise KinectError(f"image consumer {consumer!r} failed: {type(exc).__name__}: {exc}",
+                                  where=f"{image.kind} image {image.index}") from exc
+        if dropped:
+            with self._status_lock:
+                self._images_dropped += dropped
+
     # -- control ------------------------------------------------------------------
 
     @property
@@ -227,7 +279,7 @@ class FrameSource(abc.ABC):
         with self._status_lock:
             self._state = SourceState.STARTING
             self._reason = ""
-            self._delivered = self._dropped = self._late = 0
+            self._delivered = self._dropped = self._late = self._images_dropped = 0
             self._late_after_s = 1.0 / self.fps_nominal
         self._thread = threading.Thread(target=self._thread_main, name=self._name, daemon=False)
         self._thread.start()
