@@ -310,6 +310,8 @@ class VideoRecorder:
                 self._write(image)
                 self._sync_if_due()
             self._flush_encoder()
+        except KinectError as exc:
+            self.error = exc
         except OSError as exc:
             self.error = KinectError(_os_reason(exc), path=self.path,
                                      where=None if image is None else f"frame at {image.time_s:.6f} s")
@@ -463,16 +465,23 @@ class VideoReader:
     def _scan(self, t0_s) -> None:
         """Every frame's pts and whether it is a keyframe, from the packets (no decoding)."""
         pts, keys = [], []
+        corrupt = 0
         try:
             for packet in self._container.demux(self._stream):
                 if packet.pts is None or packet.size == 0:
                     continue
+                if packet.is_corrupt:
+                    # The torn end of a file cut by a kill (or damage): not a frame to show.
+                    corrupt += 1
+                    continue
                 pts.append(packet.pts)
                 keys.append(packet.is_keyframe)
         except av.FFmpegError as exc:
-            # A file cut by a kill ends in a torn packet: what came before is kept.
             self.warnings.append(f"{self.path}: the video ends early after {len(pts)} frames "
                                  f"({_av_reason(exc)})")
+        if corrupt:
+            self.warnings.append(f"{self.path}: {corrupt} damaged frames left out (a file cut "
+                                 "short ends in one)")
         if not pts:
             raise KinectError("has no frames", path=self.path)
         order = np.argsort(np.asarray(pts, dtype=np.int64), kind="stable")
@@ -544,15 +553,27 @@ class VideoReader:
 
     def _decode_all(self):
         """Decoded frames from the current file position on, as (index, av frame)."""
-        try:
-            for packet in self._container.demux(self._stream):
-                for frame in packet.decode():
-                    i = self._index_of_pts.get(frame.pts)
-                    if i is not None:
-                        yield i, frame
-        except av.FFmpegError as exc:
-            # The torn end of a killed file: the frames before it were given.
-            log.debug("%s: decoding stops: %s", self.path, exc)
+        packets = self._container.demux(self._stream)
+        while True:
+            try:
+                packet = next(packets)
+            except StopIteration:
+                return
+            except av.FFmpegError as exc:
+                # The torn end of a killed file: the frames before it were given.
+                log.debug("%s: reading stops: %s", self.path, exc)
+                return
+            if packet.is_corrupt:
+                continue
+            try:
+                frames = packet.decode()
+            except av.FFmpegError as exc:
+                log.debug("%s: a packet at pts %s does not decode: %s", self.path, packet.pts, exc)
+                continue
+            for frame in frames:
+                i = self._index_of_pts.get(frame.pts)
+                if i is not None:
+                    yield i, frame
 
     def _decode_until(self, index: int) -> ImageFrame:
         found = None
