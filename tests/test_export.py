@@ -322,3 +322,42 @@ def test_a_conversion_cancelled_between_dancers_keeps_the_first(tmp_path, takes,
     assert outcome.cancelled and outcome.error is None
     assert outcome.written == [(str(first), _digest(first), first.stat().st_size)]
     assert not second.exists()
+
+
+def test_the_raw_export_and_the_bag_carry_the_takes_videos(tmp_path):
+    """The original recording is the take and the sensor's video beside it."""
+    import bagit
+
+    from kinect.library import record_written
+    from kinect.library.bag import make_bag
+    from kinect.video import VideoRecorder, video_path
+    from tests.video_fixtures import ImageFeed, code_image, image
+
+    folder = tmp_path / "takes"
+    folder.mkdir()
+    take = folder / "duet.ktake"
+    shutil.copy(DEMO_TAKE, take)
+    feed = ImageFeed(live=False, camera=None)
+    video = VideoRecorder(feed, take, "color")
+    video.start()
+    for i in range(30):
+        feed.deliver(image("color", i, 100.0 + i / 30, code_image("color", i)))
+    video.stop()
+    assert video.error is None and video.path == video_path(take, "color")
+    record_written(take, video.path, "video")
+    plan = plan_export([take], tmp_path / "out", formats=["raw"])
+    [job] = plan.jobs
+    names = [f.name for f in job.files]
+    assert len(names) == 2 and names[1] == names[0][:-len(".ktake")] + ".color.mp4"
+    result = run_export(plan, workers=1)
+    assert result.failed == [] and len(result.written) == 2
+    assert (tmp_path / "out" / names[1]).read_bytes() == video.path.read_bytes()
+    bag = make_bag([take], tmp_path / "bag", formats=["raw"], workers=1)
+    assert any(p.name.endswith(".color.mp4") for p in (bag / "data").rglob("*"))
+    bagit.Bag(str(bag)).validate()
+    # A video changed since it was recorded is exported as it is, and said.
+    with open(video.path, "r+b") as f:
+        f.seek(-10, os.SEEK_END)
+        f.write(b"x")
+    again = run_export(plan_export([take], tmp_path / "out2", formats=["raw"]), workers=1)
+    assert any("no longer matches" in w and "color.mp4" in w for w in again.warnings)

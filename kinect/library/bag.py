@@ -209,6 +209,14 @@ def _write_readme(plan: ExportPlan, path: Path) -> None:
             "tracking states), each with a CRC-32; the header's \"layout\" gives the record's "
             "fields. dancecap's README (Take files) and kinect/take.py describe it in full; "
             "`dancecap info NAME.ktake` reads it.")
+        paragraphs.append(
+            "NAME.color.mp4, NAME.webcam.mp4 (when recorded): the sensor's colour images or a "
+            "reference webcam, H.264 in fragmented MP4; NAME.depth.mkv: the sensor's depth "
+            "images, lossless FFV1 16-bit grey in Matroska, millimetres (0: no reading). Every "
+            "video frame's presentation time is the sensor's timestamp of that frame on the "
+            "take's clock (the container's dancecap_video tag holds the first frame's time and "
+            "the camera's field of view), so video and skeleton play in step; FFmpeg, VLC and "
+            "any MP4/Matroska reader play them.")
     if "bvh" in plan.formats:
         profile = {"motionbuilder": "HumanIK joint names, T-pose rest",
                    "kinect": "the sensor's joint names, rest pose from the take"}[o["profile"]]

@@ -57,6 +57,7 @@ from kinect.library import journal as journals
 from kinect.library.catalogue import record_written, take_metadata
 from kinect.library.fixity import sha256_file
 from kinect.take import TAKE_SUFFIX, open_take
+from kinect.video import video_paths
 
 FORMATS = ("bvh", "csv", "c3d", "raw")
 MANIFEST_NAME = "SHA256SUMS"
@@ -108,6 +109,9 @@ class Job:
     files: list[PlannedFile]
     settings: dict
     recorded_sha256: str | None = None  # the take's checksum in its journal (raw)
+    # raw: the files copied (the take, then its videos) and their checksums in the journal
+    sources: tuple[Path, ...] = ()
+    source_sha256: tuple[str | None, ...] = ()
 
     @property
     def status(self) -> str:
@@ -229,7 +233,9 @@ def _plan_take(plan: ExportPlan, take: Path, taken: dict, manifest: dict, index:
     stem = _stem(md, take, identity, taken)
     taken[_fold(stem)] = identity
     prefix = "" if folders is None else f"{folders}/{stem}/"
-    recorded = journals.read(take).files.get(take.name)
+    recorded_files = journals.read(take).files
+    recorded = recorded_files.get(take.name)
+    videos = sorted(video_paths(take).values())
     for fmt in plan.formats:
         if fmt != "raw" and n_dancers == 0:
             plan.failed.append(f"{take}: no dancer was tracked in any frame: no {fmt.upper()} "
@@ -238,8 +244,13 @@ def _plan_take(plan: ExportPlan, take: Path, taken: dict, manifest: dict, index:
         if fmt == "bvh":
             names = [p.name for p in bvh_paths(".", stem, n_dancers)]
             settings = {"clean": plan.clean, **plan.bvh_options}
+        elif fmt == "raw":
+            # The original recording: the take and the sensor's videos beside it.
+            names = [stem + TAKE_SUFFIX] + [stem + v.name[len(take.name) - len(TAKE_SUFFIX):]
+                                            for v in videos]
+            settings = {}
         else:
-            suffix = {"csv": formats.CSV_SUFFIX, "c3d": formats.C3D_SUFFIX, "raw": TAKE_SUFFIX}[fmt]
+            suffix = {"csv": formats.CSV_SUFFIX, "c3d": formats.C3D_SUFFIX}[fmt]
             names = [stem + suffix]
             settings = {}
         settings = {"format": fmt, "version": _FORMAT_VERSIONS[fmt], **settings}
@@ -253,8 +264,13 @@ def _plan_take(plan: ExportPlan, take: Path, taken: dict, manifest: dict, index:
             plan.failed.append(f"{take}: its {fmt} export would replace the take itself; "
                                "export to another folder")
             continue
-        plan.jobs.append(Job(take, fmt, stem, files, settings,
-                             recorded.sha256 if recorded and recorded.kind == "take" else None))
+        if fmt == "raw":
+            sources = (take, *videos)
+            sums = tuple(getattr(recorded_files.get(p.name), "sha256", None) for p in sources)
+            plan.jobs.append(Job(take, fmt, stem, files, settings, sums[0], sources, sums))
+        else:
+            plan.jobs.append(Job(take, fmt, stem, files, settings,
+                                 recorded.sha256 if recorded and recorded.kind == "take" else None))
 
 
 def _stem(md: dict, take: Path, identity: str, taken: dict) -> str:
@@ -365,6 +381,8 @@ class _Task:
     bvh_options: dict
     recorded_sha256: str | None
     software: str
+    sources: tuple[str, ...] = ()
+    source_sha256: tuple[str | None, ...] = ()
 
 
 @dataclass
@@ -401,10 +419,10 @@ def _run_task(task: _Task) -> _Outcome:
         if _cancelled():
             raise Cancelled()
         if task.format == "raw":
-            w = formats.copy_raw(task.take, task.paths[0], overwrite=task.overwrite,
-                                 recorded_sha256=task.recorded_sha256,
-                                 report=outcome.warnings.append)
-            outcome.written.append((str(w.path), w.sha256, w.size))
+            for source, path, recorded in zip(task.sources, task.paths, task.source_sha256):
+                w = formats.copy_raw(source, path, overwrite=task.overwrite,
+                                     recorded_sha256=recorded, report=outcome.warnings.append)
+                outcome.written.append((str(w.path), w.sha256, w.size))
             return outcome
         motion = open_recording(task.take, fmt="ktake", report=outcome.warnings.append)
         if task.format == "csv":
@@ -521,7 +539,8 @@ def _run(plan: ExportPlan, *, force: bool, workers: int | None, progress: Progre
                    paths=tuple(str(f.path) for f in job.files),
                    overwrite=force or any(f.status != NEW for f in job.files), clean=plan.clean,
                    bvh_options=dict(plan.bvh_options), recorded_sha256=job.recorded_sha256,
-                   software=software) for job in todo]
+                   software=software, sources=tuple(str(p) for p in job.sources),
+                   source_sha256=job.source_sha256) for job in todo]
     n_workers = max(1, min(workers or os.cpu_count() or 1, len(tasks)))
     context = multiprocessing.get_context("spawn")
     event = context.Event()
