@@ -52,15 +52,34 @@ first frame of the run; ``index`` is NiTE's frame index.  After a reconnect
 that the first new frame comes the wall-clock gap after the last old one:
 times never decrease, which a take requires.  Frame indices restart with
 the device.
+
+Images.  Besides skeletons the source delivers the sensor's depth image
+(the very depth frame NiTE tracked, so its timestamp is the skeleton
+frame's, with NiTE's user map turned into body slots: 0 nobody, k the
+dancer in slot k - 1) and, where the device has one, its colour image, as
+:class:`kinect.images.ImageFrame`.  Both are on the skeleton clock: the
+device timestamp plus the same offset as the skeleton frames.  A colour
+frame is taken only if one is ready when NiTE's frame has been read, so
+images never hold up skeletons, and a full image consumer costs a counted
+image, never a skeleton frame.  The Kinect v1 gives both at 640x480 and
+30 fps: :class:`OpenNIBackend` asks for that mode (the depth stream it
+opens for it shares the sensor with NiTE's, so NiTE tracks at 640x480 too,
+to be confirmed on a real Kinect).  :meth:`NiteSource.camera` is the
+stream's own field of view and mirroring once a sensor is open, and the
+Kinect v1's (:data:`KINECT_V1_CAMERAS`) before.  Colour is not registered
+to depth: the colour camera sits about 2.5 cm beside the depth camera, so
+joints drawn on it are off by that parallax (a few pixels at 2 m).
 """
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import logging
 import os
 import threading
 import time
+from dataclasses import dataclass
 from typing import Callable, Protocol
 
 import numpy as np
@@ -69,6 +88,7 @@ from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Frame
 from convert.rotations import matrix_to_quat, quat_to_matrix
 from convert.skeleton import NITE2, JointSet
 from kinect.errors import KinectError
+from kinect.images import COLOR, DEPTH, CameraModel, ImageFrame
 from kinect.source import FrameSource, SourceState, WaitUntil
 
 log = logging.getLogger(__name__)
@@ -89,6 +109,12 @@ TRACKED_CONFIDENCE = 0.5
 FPS = 30.0
 # How long one read may block, so that stop() returns within 200 ms.
 _READ_TIMEOUT_S = 0.1
+# The Kinect v1's streams as OpenNI2's PS1080 driver reports them (mirrored
+# by default): what a NiteSource tells before its sensor is open.
+KINECT_V1_FOV_RAD = (1.0225999, 0.79661566)
+KINECT_V1_CAMERAS = {kind: CameraModel(640, 480, *KINECT_V1_FOV_RAD, mirrored=True)
+                     for kind in (DEPTH, COLOR)}
+IMAGE_WIDTH, IMAGE_HEIGHT = 640, 480
 
 
 class SensorUnavailable(KinectError):
@@ -112,10 +138,31 @@ class NiteFrame(Protocol):
     def close(self) -> None: ...
 
 
+@dataclass(frozen=True)
+class SensorImage:
+    """An image as a tracker hands it over: the device's frame index and timestamp
+    (microseconds), the pixels (copied; as :class:`kinect.images.ImageFrame`) and,
+    for depth, NiTE's user id per pixel ((H, W) int16, 0 = nobody) or None."""
+
+    kind: str
+    index: int
+    timestamp_us: int
+    pixels: np.ndarray
+    user_ids: np.ndarray | None = None
+
+
 class NiteTracker(Protocol):
-    """An open sensor with a running user tracker; used by the source thread only."""
+    """An open sensor with a running user tracker; used by the source thread only.
+
+    ``cameras`` are the image streams it delivers, by kind (empty: none).
+    """
 
     device_meta: dict
+    cameras: dict[str, CameraModel]
+
+    def images(self, nite_frame: NiteFrame) -> list[SensorImage]:
+        """The depth image of ``nite_frame`` and any colour image ready now, copied
+        (``nite_frame`` is closed afterwards); never waits."""
 
     def read_frame(self, timeout_s: float) -> NiteFrame | None:
         """The next frame, or None if none came within ``timeout_s`` seconds."""
@@ -126,6 +173,10 @@ class NiteTracker(Protocol):
 
 
 class NiteBackend(Protocol):
+    """Opens sensors; ``cameras`` are the image streams expected before one is open."""
+
+    cameras: dict[str, CameraModel]
+
     def open(self) -> NiteTracker:
         """Open the sensor and start the user tracker.
 
@@ -177,6 +228,7 @@ class NiteSource(FrameSource):
         self._missed = 0
         self._ignored = 0
         self._device_meta: dict = {}
+        self._cameras: dict[str, CameraModel] = dict(self._backend.cameras)
         # Per connection (reset by _connect), used by the source thread only.
         self._slot_of: dict[int, int] = {}
         self._tracking_started: set[int] = set()
@@ -205,6 +257,17 @@ class NiteSource(FrameSource):
     @property
     def fps_nominal(self) -> float:
         return FPS
+
+    @property
+    def image_kinds(self) -> tuple[str, ...]:
+        with self._counts_lock:
+            return tuple(self._cameras)
+
+    def camera(self, kind: str) -> CameraModel:
+        """The ``kind`` stream's camera: the open sensor's, else the one expected."""
+        with self._counts_lock:
+            camera = self._cameras.get(kind)
+        return camera if camera is not None else super().camera(kind)
 
     @property
     def gravity(self) -> np.ndarray | None:
@@ -264,6 +327,8 @@ class NiteSource(FrameSource):
                 self._wait(self._reconnect_interval_s)
                 continue
             self._device_meta = dict(tracker.device_meta)
+            with self._counts_lock:
+                self._cameras = dict(tracker.cameras) or self._cameras
             self._slot_of.clear()
             self._tracking_started.clear()
             self._refused.clear()
@@ -288,6 +353,10 @@ class NiteSource(FrameSource):
                 continue
             try:
                 frame, new_users = self._convert(nite_frame, now)
+                try:
+                    images = tracker.images(nite_frame)
+                except Exception as exc:  # noqa: BLE001 - as for read_frame
+                    return f"sensor lost: {type(exc).__name__}: {exc}"
             finally:
                 nite_frame.close()
             for user_id in new_users:
@@ -302,7 +371,23 @@ class NiteSource(FrameSource):
             self._last_index = frame.index
             self._last_frame_clock = last_seen = now
             self._deliver(frame, due)
+            for image in images:
+                self._deliver_image(self._image_frame(image, frame.body_ids))
         return None
+
+    def _image_frame(self, image: SensorImage, body_ids: np.ndarray) -> ImageFrame:
+        """``image`` on the skeleton clock, its user ids turned into body slots + 1."""
+        user_map = None
+        if image.user_ids is not None:
+            ids = np.clip(image.user_ids, 0, None)
+            slot_of_id = np.zeros(max(int(ids.max(initial=0)), int(body_ids.max(initial=0))) + 1,
+                                  dtype=np.uint8)
+            slots = np.flatnonzero(body_ids)
+            slot_of_id[body_ids[slots].astype(np.intp)] = slots + 1
+            slot_of_id[0] = 0
+            user_map = _read_only(slot_of_id[ids])
+        return ImageFrame(kind=image.kind, time_s=image.timestamp_us * 1e-6 + self._time_offset_s,
+                          index=image.index, pixels=_read_only(image.pixels), user_map=user_map)
 
     def _convert(self, nite_frame: NiteFrame, now: float) -> tuple[Frame, list[int]]:
         """Copy one NiTE frame into a :class:`Frame`; also returns the users to start tracking."""
@@ -432,6 +517,8 @@ class OpenNIBackend:
     initialised once and shut down at exit by the ``openni`` package.
     """
 
+    cameras = KINECT_V1_CAMERAS
+
     def __init__(self, *, openni_dir: str | os.PathLike | None = None,
                  nite_dir: str | os.PathLike | None = None, device_uri: str | None = None):
         # The same search as `dancecap devices` (kinect.discovery), so the two agree.
@@ -470,21 +557,31 @@ class OpenNIBackend:
             which = "depth sensor" if uri is None else f"depth sensor {self.device_uri}"
             raise SensorUnavailable(f"{which} could not be opened: {exc}") from None
         try:
-            return _OpenNITracker(nite2, device)
+            return _OpenNITracker(openni2, nite2, device)
         except Exception as exc:  # noqa: BLE001 - NiteError from a sensor NiTE cannot use
             device.close()
             raise SensorUnavailable(f"NiTE2 user tracker could not start: {exc}") from None
 
 
 class _OpenNITracker:
-    """A device and its user tracker; frames are awaited on NiTE's ready callback."""
+    """A device, its depth and colour streams and its user tracker; frames are
+    awaited on NiTE's ready callback."""
 
-    def __init__(self, nite2, device):
+    def __init__(self, openni2, nite2, device):
         info = device.get_device_info()
         self.device_meta = {"device": info.name.decode(errors="replace"),
                             "vendor": info.vendor.decode(errors="replace"),
                             "device_uri": info.uri.decode(errors="replace")}
+        self._openni2 = openni2
         self._device = device
+        formats = openni2.c_api.OniPixelFormat
+        # Opened before NiTE's own depth stream: the two share the sensor, and its mode.
+        self._depth = _open_stream(device, openni2.SENSOR_DEPTH, formats.ONI_PIXEL_FORMAT_DEPTH_1_MM)
+        self._color = None
+        self.cameras = {DEPTH: _stream_camera(self._depth)}
+        if device.has_sensor(openni2.SENSOR_COLOR):
+            self._color = _open_stream(device, openni2.SENSOR_COLOR, formats.ONI_PIXEL_FORMAT_RGB888)
+            self.cameras[COLOR] = _stream_camera(self._color)
         self._tracker = nite2.UserTracker(device)
         self._ready = threading.Event()
         ready = self._ready
@@ -504,12 +601,82 @@ class _OpenNITracker:
     def start_skeleton_tracking(self, user_id: int) -> None:
         self._tracker.start_skeleton_tracking(user_id)
 
+    def images(self, nite_frame) -> list[SensorImage]:
+        found = []
+        depth = nite_frame.pDepthFrame
+        if depth:
+            # NiTE owns this frame (no reference of ours to release): copy it now.
+            found.append(SensorImage(DEPTH, int(depth[0].frameIndex), int(depth[0].timestamp),
+                                     _copy_pixels(depth[0], np.uint16, ()),
+                                     _copy_user_map(nite_frame.userMap)))
+        if self._color is not None and self._openni2.wait_for_any_stream([self._color], timeout=0):
+            frame = self._color.read_frame()
+            try:
+                found.append(SensorImage(COLOR, int(frame.frameIndex), int(frame.timestamp),
+                                         _copy_pixels(frame, np.uint8, (3,))))
+            finally:
+                frame.close()
+        return found
+
     def close(self) -> None:
         try:
             self._listener.close()
             self._tracker.close()
         finally:
-            self._device.close()
+            try:
+                for stream in (self._color, self._depth):
+                    if stream is not None:
+                        stream.stop()
+                        stream.close()
+            finally:
+                self._device.close()
+
+
+def _open_stream(device, sensor, pixel_format):
+    """A started stream of ``sensor`` in the Kinect v1's 640x480 at 30 fps where it has that mode."""
+    stream = device.create_stream(sensor)
+    for mode in stream.get_sensor_info().videoModes:
+        if ((mode.resolutionX, mode.resolutionY, mode.fps, mode.pixelFormat)
+                == (IMAGE_WIDTH, IMAGE_HEIGHT, int(FPS), pixel_format)):
+            stream.set_video_mode(mode)
+            break
+    stream.start()
+    return stream
+
+
+def _stream_camera(stream) -> CameraModel:
+    """The stream's camera from its video mode, its field of view and its mirroring."""
+    mode = stream.get_video_mode()
+    try:
+        fov = (float(stream.get_horizontal_fov()), float(stream.get_vertical_fov()))
+    except Exception:  # noqa: BLE001 - OpenNIError: a device that does not say (Dummy)
+        fov = KINECT_V1_FOV_RAD
+    try:
+        mirrored = bool(stream.get_mirroring_enabled())
+    except Exception:  # noqa: BLE001 - as above; OpenNI2's default is mirrored
+        mirrored = True
+    return CameraModel(int(mode.resolutionX), int(mode.resolutionY), *fov, mirrored=mirrored)
+
+
+def _copy_pixels(frame, dtype, channels: tuple[int, ...]) -> np.ndarray:
+    """A copy of an OpenNI2 frame's pixels (``frame``: an OniFrame or VideoFrame),
+    (H, W, *channels), honouring the row stride."""
+    row_items = frame.stride // np.dtype(dtype).itemsize
+    buffer = (ctypes.c_uint8 * (frame.stride * frame.height)).from_address(frame.data)
+    rows = np.frombuffer(buffer, dtype=dtype).reshape(frame.height, row_items)
+    width_items = frame.width * (channels[0] if channels else 1)
+    return rows[:, :width_items].reshape(frame.height, frame.width, *channels).copy()
+
+
+def _copy_user_map(user_map) -> np.ndarray | None:
+    """A copy of NiTE's user map ((H, W) int16 user ids), or None when it has no pixels."""
+    if not user_map.pixels or user_map.width <= 0:
+        return None
+    row_items = user_map.stride // 2
+    buffer = (ctypes.c_int16 * (row_items * user_map.height)).from_address(
+        ctypes.addressof(user_map.pixels.contents))
+    ids = np.frombuffer(buffer, dtype=np.int16).reshape(user_map.height, row_items)
+    return ids[:, :user_map.width].copy()
 
 
 def open_device_source(*, openni_dir=None, nite_dir=None, report=None) -> NiteSource:

@@ -18,6 +18,7 @@ from convert.skeleton import NITE2
 from kinect import nite
 from kinect.buffers import FrameQueue
 from kinect.errors import KinectError
+from kinect.images import COLOR, DEPTH, CameraModel
 from kinect.nite import (USER_STATE_LOST, USER_STATE_NEW, USER_STATE_VISIBLE, NiteSource,
                          SensorUnavailable)
 from kinect.recorder import Recorder
@@ -92,10 +93,15 @@ def tracker_frame(users, index, *, timestamp_us=None, floor=None, floor_confiden
 class ScriptedSensor:
     """A backend: each ``open`` pops the next entry of ``opens`` (an exception to
     raise, or None for success; success once the list is empty).  Trackers read
-    from :attr:`frames`: a frame, or an exception to raise (the unplug)."""
+    from :attr:`frames`: a frame, or an exception to raise (the unplug).  Their
+    images for NiTE frame index i are ``images[i]`` (a list of SensorImage, or an
+    exception to raise); their cameras ``tracker_cameras``, the backend's ``cameras``."""
 
-    def __init__(self, opens=()):
+    def __init__(self, opens=(), *, cameras=None, tracker_cameras=None):
         self.opens = list(opens)
+        self.cameras = dict(cameras or {})
+        self.tracker_cameras = dict(tracker_cameras or {})
+        self.images: dict = {}
         self.frames: queue.Queue = queue.Queue()
         self.open_count = 0
         self.started: list[int] = []
@@ -117,6 +123,13 @@ class ScriptedTracker:
 
     def __init__(self, sensor: ScriptedSensor):
         self.sensor = sensor
+        self.cameras = sensor.tracker_cameras
+
+    def images(self, nite_frame):
+        found = self.sensor.images.get(int(nite_frame.frameIndex), [])
+        if isinstance(found, Exception):
+            raise found
+        return found
 
     def read_frame(self, timeout_s):
         self.sensor.read_timeouts.append(timeout_s)
@@ -143,12 +156,14 @@ def wait_until(condition, timeout=20.0):
         time.sleep(0.002)
 
 
-def capture(frames, *, max_bodies=2, **kwargs):
+def capture(frames, *, max_bodies=2, sensor=None, image_consumer=None, **kwargs):
     """Run a source over ``frames``; returns (delivered frames, source, sensor)."""
-    sensor = ScriptedSensor()
+    sensor = sensor or ScriptedSensor()
     source = NiteSource(backend=sensor, max_bodies=max_bodies, **kwargs)
     q = FrameQueue(1000)
     source.add_consumer(q)
+    if image_consumer is not None:
+        source.add_image_consumer(image_consumer)
     source.start()
     try:
         for f in frames:
@@ -483,3 +498,117 @@ def test_gravity_is_read_at_the_start_of_each_take(tmp_path, reading):
             np.testing.assert_allclose(take.motion.gravity, [0.02, 0.99, -0.05], rtol=1e-6)
         else:
             assert take.motion.gravity is None
+
+
+# -- images beside the skeletons --------------------------------------------------------------
+
+DEPTH_CAMERA = CameraModel(640, 480, 1.0, 0.8, mirrored=True)
+COLOR_CAMERA = CameraModel(640, 480, 1.1, 0.85, mirrored=True)
+
+
+def depth_image(index, timestamp_us, user_ids=None):
+    pixels = np.full((4, 6), 1000 + index, dtype=np.uint16)
+    return nite.SensorImage(DEPTH, index, timestamp_us, pixels, user_ids)
+
+
+def color_image(index, timestamp_us):
+    return nite.SensorImage(COLOR, index, timestamp_us, np.full((4, 6, 3), index, dtype=np.uint8))
+
+
+def run_with_images(sensor, frames, *, images=1000, **kwargs):
+    """Run a source over ``frames``; (skeleton frames, images, source) once all are delivered
+    (a frame's images are handed over before the source looks at stop again)."""
+    shown = FrameQueue(images)
+    got, source, _ = capture(frames, sensor=sensor, image_consumer=shown, **kwargs)
+    return got, shown.drain(), source
+
+
+def test_depth_image_comes_on_the_skeleton_clock_with_body_slots_for_users():
+    ids = np.zeros((4, 6), dtype=np.int16)
+    ids[0, :2], ids[1, :2], ids[2, :2] = 5, 8, 9  # 9: a user without a slot
+    sensor = ScriptedSensor(tracker_cameras={DEPTH: DEPTH_CAMERA})
+    sensor.images = {1: [depth_image(40, 5_000_000, ids)],
+                     2: [depth_image(41, 5_033_333, ids), color_image(17, 5_043_333)]}
+    users = [user(5, NEW, TRACKING), user(8, NEW, TRACKING)]
+    frames, images, source = run_with_images(sensor, [
+        tracker_frame(users, 1, timestamp_us=5_000_000),
+        tracker_frame([user(5, SEEN, TRACKING), user(8, SEEN, TRACKING)], 2, timestamp_us=5_033_333)])
+    assert [(i.kind, i.index) for i in images] == [(DEPTH, 40), (DEPTH, 41), (COLOR, 17)]
+    # The depth image is NiTE's frame: the skeleton frame's time; colour on the same clock.
+    assert images[0].time_s == frames[0].time_s == 0.0
+    assert images[1].time_s == pytest.approx(frames[1].time_s)
+    assert images[2].time_s == pytest.approx(frames[1].time_s + 0.010)
+    assert frames[0].body_ids.tolist() == [5, 8]
+    user_map = images[0].user_map
+    assert user_map.dtype == np.uint8
+    assert user_map[0, :2].tolist() == [1, 1] and user_map[1, :2].tolist() == [2, 2]
+    assert (user_map[2] == 0).all() and (user_map[3] == 0).all()
+    assert images[2].user_map is None and images[2].pixels.shape == (4, 6, 3)
+    assert not images[0].pixels.flags.writeable and not user_map.flags.writeable
+
+
+def test_cameras_are_the_sensors_once_open_and_the_expected_ones_before():
+    sensor = ScriptedSensor(cameras={DEPTH: nite.KINECT_V1_CAMERAS[DEPTH]},
+                            tracker_cameras={DEPTH: DEPTH_CAMERA, COLOR: COLOR_CAMERA})
+    source = NiteSource(backend=sensor)
+    assert source.image_kinds == (DEPTH,) and source.camera(DEPTH) == nite.KINECT_V1_CAMERAS[DEPTH]
+    with pytest.raises(KinectError, match="no color image"):
+        source.camera(COLOR)
+    with source:
+        wait_until(lambda: source.status.state is SourceState.RUNNING)
+        assert source.image_kinds == (DEPTH, COLOR)
+        assert source.camera(COLOR) == COLOR_CAMERA and source.camera(DEPTH) == DEPTH_CAMERA
+
+
+def test_the_kinect_backend_expects_depth_and_colour_at_640_by_480():
+    cameras = nite.OpenNIBackend(openni_dir="/nowhere", nite_dir="/nowhere").cameras
+    assert set(cameras) == {DEPTH, COLOR}
+    assert all((c.width, c.height, c.mirrored) == (640, 480, True) for c in cameras.values())
+
+
+def test_a_full_image_consumer_drops_images_never_skeleton_frames():
+    sensor = ScriptedSensor()
+    sensor.images = {i: [depth_image(i, 33_333 * i), color_image(i, 33_333 * i)] for i in range(1, 6)}
+    frames, images, source = run_with_images(sensor, [tracker_frame([], i) for i in range(1, 6)],
+                                             images=1)
+    assert [f.index for f in frames] == [1, 2, 3, 4, 5]
+    assert len(images) == 1 and source.images_dropped == 9
+    assert source.status.frames_dropped == 0
+
+
+def test_images_failing_is_a_lost_sensor_and_it_reconnects():
+    sensor = ScriptedSensor()
+    sensor.images = {2: OSError("USB device went away")}
+    source = NiteSource(backend=sensor, reconnect_interval_s=0.01)
+    seen = []
+    source.add_status_listener(lambda s: seen.append(s.reason))
+    with source:
+        sensor.frames.put(tracker_frame([], 1))
+        sensor.frames.put(tracker_frame([], 2))
+        wait_until(lambda: sensor.open_count >= 2)
+    assert "sensor lost: OSError: USB device went away" in seen
+    assert source.status.frames_delivered == 1
+
+
+def test_pixels_are_copied_row_by_row_with_the_stride():
+    # An OniFrame-like view: 3 rows of 4 uint16 pixels, each row padded to 6 pixels.
+    rows = np.arange(18, dtype=np.uint16).reshape(3, 6)
+
+    class View:
+        width, height, stride, data = 4, 3, 12, rows.ctypes.data
+
+    copied = nite._copy_pixels(View, np.uint16, ())
+    np.testing.assert_array_equal(copied, rows[:, :4])
+    rows[:] = 0
+    assert copied[2, 3] == 15  # a copy, not a view of the device's buffer
+
+
+def test_nite_user_map_is_copied_with_its_stride():
+    ids = np.zeros((2, 5), dtype=np.int16)
+    ids[1, 2] = 3
+    user_map = c_nite.NiteUserMap()
+    user_map.pixels = ids.ctypes.data_as(ctypes.POINTER(ctypes.c_short))
+    user_map.width, user_map.height, user_map.stride = 4, 2, 10
+    copied = nite._copy_user_map(user_map)
+    assert copied.shape == (2, 4) and copied[1, 2] == 3 and copied.sum() == 3
+    assert nite._copy_user_map(c_nite.NiteUserMap()) is None

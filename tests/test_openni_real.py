@@ -89,3 +89,36 @@ def test_dummy_device_delivers_a_depth_frame():
     """)
     assert found["ready"] and found["pixels"] == found["width"] * found["height"] > 0
     assert found["index"] >= 1
+
+
+def test_the_device_streams_are_copied_as_images():
+    """kinect.nite's stream helpers on the Dummy device: its 320x240 modes (it has no
+    640x480), its frames copied pixel for pixel, and the Kinect's field of view where
+    the device reports none."""
+    found = run_child(f"""
+        import json
+        import numpy as np
+        from openni import openni2
+        from kinect import nite
+        openni2.initialize({str(OPENNI_DIR)!r})
+        device = openni2.Device(b"Dummy")
+        fmt = openni2.c_api.OniPixelFormat
+        out = {{}}
+        for kind, sensor, pixel_format, dtype, channels, get in (
+                ("depth", openni2.SENSOR_DEPTH, fmt.ONI_PIXEL_FORMAT_DEPTH_1_MM, np.uint16, (), "get_buffer_as_uint16"),
+                ("color", openni2.SENSOR_COLOR, fmt.ONI_PIXEL_FORMAT_RGB888, np.uint8, (3,), "get_buffer_as_uint8")):
+            stream = nite._open_stream(device, sensor, pixel_format)
+            camera = nite._stream_camera(stream)
+            openni2.wait_for_any_stream([stream], timeout=5)
+            frame = stream.read_frame()
+            copied = nite._copy_pixels(frame, dtype, channels)
+            raw = np.frombuffer(getattr(frame, get)(), dtype)
+            out[kind] = {{"shape": list(copied.shape), "equal": bool(np.array_equal(copied.ravel(), raw)),
+                          "distinct": int(np.unique(copied).size),
+                          "camera": [camera.width, camera.height, camera.fov_h_rad, camera.mirrored]}}
+        print(json.dumps(out), flush=True)
+    """)
+    assert found["depth"]["shape"] == [240, 320] and found["color"]["shape"] == [240, 320, 3]
+    assert found["depth"]["equal"] and found["color"]["equal"]
+    assert found["depth"]["distinct"] > 1
+    assert found["depth"]["camera"] == [320, 240, pytest.approx(1.0225999), True]
