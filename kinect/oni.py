@@ -238,8 +238,11 @@ class _Child:
             args += ["--openni-dir", openni_dir]
         if info_only:
             args.append("--info")
-        self._process = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                         stderr=subprocess.PIPE, env=_child_env())
+        try:
+            self._process = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, env=_child_env())
+        except OSError as exc:
+            raise KinectError(f"cannot start the OpenNI2 reader: {exc}", path=path) from None
         self._out: BinaryIO = self._process.stdout
         message = self.next()
         if message is None:
@@ -260,6 +263,7 @@ class _Child:
         if len(payload) < payload_size:
             raise self.failure("libOpenNI2 ended in the middle of a frame")
         if "error" in header:
+            self.close(wait_s=_EXIT_WAIT_S)
             raise KinectError(header["error"], path=self.path)
         if header.get("end"):
             self.close(wait_s=_EXIT_WAIT_S)

@@ -1,6 +1,6 @@
 """``.oni`` fixtures recorded by the real libOpenNI2 from its Dummy device.
 
-``python tests/oni_child.py OUT.oni --frames N [--color] [--openni-dir DIR]``
+``python tests/oni_child.py OUT.oni --frames N [--color] [--playable]``
 records the Dummy device's depth stream (and its colour stream) with
 OpenNI2's own ``Recorder``, destroys the recorder so that the seek table and
 the end record are written, saves every frame it read to ``OUT.npz``
@@ -13,7 +13,8 @@ recording lacks the records a real sensor writes and libOpenNI2's player
 drops every frame (see :mod:`kinect.oni`).  :func:`add_sensor_properties`
 splices in the records a Kinect v1 recording has (cropping off, its field
 of view, mirroring), moving every offset after them, so that the real
-file driver plays it.  :func:`record_dummy_oni` does both from a test.
+file driver plays it (``--playable`` does it in the child).
+:func:`record_dummy_oni` does both from a test.
 """
 
 from __future__ import annotations
@@ -161,7 +162,10 @@ if __name__ == "__main__":
     parser.add_argument("out", type=Path)
     parser.add_argument("--frames", type=int, default=30)
     parser.add_argument("--color", action="store_true")
+    parser.add_argument("--playable", action="store_true")
     options = parser.parse_args()
     _record(options.out, options.frames, options.color)
+    if options.playable:
+        add_sensor_properties(options.out)
     sys.stdout.flush()
     os._exit(0)  # the Dummy device crashes the process in its shutdown
