@@ -14,6 +14,13 @@ progress, and the time rules, which live in Qt-free models
 :class:`kinect.session.AutoRecord` on the frames' own clock).  BVH
 conversion runs in :func:`app.workers.conversion_worker`, one take at a time.
 
+Video.  When a take starts, the source's colour stream (else its depth)
+and the reference webcam, if one is set (``Settings.reference_camera``), are
+recorded beside it by :class:`kinect.video.VideoRecorder`, each on its own
+thread, started after the take's recorder and stopped with it; a video that
+cannot be written is a notice and the take goes on.  A finished video is
+checksummed into the take's journal.
+
 Nothing recorded is lost: the take file is written as frames arrive (see
 :mod:`kinect.take`), a failed conversion leaves the take in place, an
 unreadable source file leaves the current source (and any recording from
@@ -34,6 +41,7 @@ from pathlib import Path
 from PySide6.QtCore import QObject, QTimer, Signal
 from PySide6.QtWidgets import QApplication
 
+from app.paths import keeps_journal
 from app.settings import Settings
 from app.workers import (Notice, Progress, WorkerBug, conversion_worker, error_line, fill_summary,
                          start_worker, wait_for_workers)
@@ -41,15 +49,19 @@ from convert.errors import DancecapError
 from convert.motion import Frame
 from convert.names import existing_bvh_files
 from kinect.buffers import LatestFrame
-from kinect.library import Library
+from kinect.images import COLOR, DEPTH, WEBCAM
+from kinect.library import Library, record_written
 from kinect.library.journal import current_user
 from kinect.nite import open_device_source
+from kinect.oni import OniSource
 from kinect.recorder import Recorder
 from kinect.recordings import open_recording
 from kinect.replay import ReplaySource
 from kinect.session import AutoRecord, AutoState, Countdown
 from kinect.source import FrameSource, SourceState, SourceStatus
 from kinect.take import TAKE_SUFFIX
+from kinect.video import VideoRecorder
+from kinect.webcam import WebcamSource
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +69,8 @@ POLL_INTERVAL_MS = 100
 COUNTDOWN_POLL_MS = 20  # the beeps a dancer counts along with keep to 20 ms
 FPS_WINDOW_S = 1.0
 DEMO, DEVICE = "demo", "device"
+ONI_SUFFIX = ".oni"
+WEBCAM_OPTIONS = {"video_size": "640x480", "framerate": "30"}
 _ENDED = (SourceState.FAILED, SourceState.FINISHED)
 TAKE_FIELDS = ("title", "dancer", "dance", "notes")
 
@@ -100,7 +114,8 @@ class CaptureController(QObject):
     ``conversion_started(take Path)``, ``conversion_progress(fraction, what)``,
     ``conversion_finished(take Path, [BVH Paths])``,
     ``conversion_cancelled(take Path)``, ``conversion_failed(take Path, message)``,
-    ``takes_dir_changed(Path)``, ``error(message)`` (one line naming the file
+    ``takes_dir_changed(Path)``, ``reference_changed(source or None)`` (the
+    reference webcam opened or closed), ``error(message)`` (one line naming the file
     and the place, for a dialog) and ``notice(message)`` (a non-fatal
     finding: a recovered take, a filled gap, a folder created).
     """
@@ -119,6 +134,7 @@ class CaptureController(QObject):
     conversion_cancelled = Signal(object)
     conversion_failed = Signal(object, str)
     takes_dir_changed = Signal(object)
+    reference_changed = Signal(object)
     error = Signal(str)
     notice = Signal(str)
 
@@ -126,17 +142,24 @@ class CaptureController(QObject):
     _status_arrived = Signal(object, object)
 
     def __init__(self, settings: Settings, *, output_dir: Path | None = None, parent=None,
-                 clock=time.monotonic):
+                 clock=time.monotonic, open_webcam=WebcamSource):
         super().__init__(parent)
         self.settings = settings
         self._clock = clock
+        # How the reference camera is opened: WebcamSource(device, skeleton_source=..., ...);
+        # a test passes one that opens FFmpeg's test pattern instead.
+        self._open_webcam = open_webcam
         self._takes_dir = Path(output_dir) if output_dir is not None else settings.output_dir
         self._source: FrameSource | None = None
         self._source_spec: str | None = None
         self._listener = None
+        self._reference = None
         self._latest = LatestFrame()
         self._recorder: Recorder | None = None
         self._last_recorder: Recorder | None = None
+        self._videos: list[VideoRecorder] = []
+        self._last_videos: list[VideoRecorder] = []
+        self._video_failures_said: set[str] = set()
         self._take_path: Path | None = None
         self._take_info = {key: "" for key in TAKE_FIELDS}
         self._body_names: list[str] = []
@@ -208,6 +231,10 @@ class CaptureController(QObject):
     def _setting_changed(self, name: str) -> None:
         if name in ("auto_start", "auto_stop_s"):
             self._load_auto_settings()
+        elif name == "reference_camera" and self._source is not None and not self._shut_down:
+            if self.is_recording:
+                self.notice.emit("The reference camera changes after this take")
+            self._open_reference()
 
     def _load_auto_settings(self) -> None:
         self._auto.start_enabled = self.settings.auto_start
@@ -234,7 +261,8 @@ class CaptureController(QObject):
         """Replace the source with ``spec``: "demo", "device" or a recording's path.
 
         "demo" replays the bundled salsa take and a file replays in a loop, at
-        the recorded speed.  "device" opens the Kinect through OpenNI2 and
+        the recorded speed; an OpenNI2 recording (``.oni``) plays its depth
+        (and colour) images through libOpenNI2.  "device" opens the Kinect through OpenNI2 and
         NiTE2; when it is missing, or a runtime is, the error says what to do
         and the demo replays instead.  A file that cannot be read, or a
         change of source while recording, emits ``error`` and keeps the
@@ -265,16 +293,37 @@ class CaptureController(QObject):
                 path = Path(spec)
             notices: list[str] = []
             try:
-                motion = open_recording(path, strict=False, report=notices.append)
-                source = ReplaySource(motion, speed=1.0, loop=True, name=f"replay {path.name}")
+                if path.suffix.lower() == ONI_SUFFIX:
+                    source = OniSource(path, speed=1.0, loop=True)
+                else:
+                    motion = open_recording(path, strict=False, report=notices.append)
+                    source = ReplaySource(motion, speed=1.0, loop=True, name=f"replay {path.name}")
             except (DancecapError, OSError) as exc:
                 self.error.emit(error_line(exc, path))
                 return
             for text in notices:
                 self.notice.emit(text)
+        self._install_source(source, spec)
+        self.settings.last_source = spec
+
+    def play_source(self, source: FrameSource, *, label: str) -> None:
+        """Replace the source with ``source``, made elsewhere (a test's or a benchmark's
+        sensor), called ``label``; it is not remembered for the next start."""
+        if self._shut_down:
+            return
+        if self.is_recording or self.is_counting_down:
+            self.error.emit(f"{label}: stop the recording before switching to another source")
+            return
+        self._install_source(source, label)
+
+    def _install_source(self, source: FrameSource, spec: str) -> None:
         self._stop_source()
         self._source, self._source_spec = source, spec
         self._listener = _status_listener(self, source)
+        # A new holder: the last frame of the old source (another joint set, perhaps) is
+        # never shown as the new one's.
+        self._latest = LatestFrame()
+        self._last_polled_serial = 0
         source.add_consumer(self._latest)
         source.add_status_listener(self._listener)
         self._serials.clear()
@@ -282,8 +331,33 @@ class CaptureController(QObject):
         self._auto.reset()
         self._update_auto_state()
         source.start()
-        self.settings.last_source = spec
+        self._open_reference()
         self.source_changed.emit(source)
+
+    @property
+    def reference_source(self) -> WebcamSource | None:
+        """The reference webcam's image source (None when none is set or it would not open)."""
+        return self._reference
+
+    def _open_reference(self) -> None:
+        """(Re)open the reference webcam of the settings on the current source's clock;
+        one that will not open is an error, and the session goes on without it."""
+        self._close_reference()
+        device = self.settings.reference_camera
+        if device and self._source is not None:
+            webcam = self._open_webcam(device, skeleton_source=self._source, options=WEBCAM_OPTIONS)
+            try:
+                webcam.start()
+            except DancecapError as exc:
+                self.error.emit(f"Reference camera: {exc}")
+            else:
+                self._reference = webcam
+        self.reference_changed.emit(self._reference)
+
+    def _close_reference(self) -> None:
+        webcam, self._reference = self._reference, None
+        if webcam is not None and not webcam.stop():
+            log.warning("the reference camera %s did not stop", webcam.device)
 
     def latest(self) -> tuple[Frame, int] | None:
         """``(frame, serial)`` of the newest frame (see :class:`LatestFrame`), or None."""
@@ -382,6 +456,13 @@ class CaptureController(QObject):
         """Frames written to the take so far (of the last take when stopped)."""
         recorder = self._recorder or self._last_recorder
         return 0 if recorder is None else recorder.frames_written
+
+    @property
+    def video_counts(self) -> list[tuple[str, int, int]]:
+        """(kind, frames written, images dropped) of each video of the take being recorded
+        (of the last take when stopped)."""
+        videos = self._videos if self._recorder is not None else self._last_videos
+        return [(v.kind, v.frames_written, v.dropped) for v in videos]
 
     @property
     def take_path(self) -> Path | None:
@@ -490,6 +571,7 @@ class CaptureController(QObject):
     # -- internals: the source ------------------------------------------------------------------
 
     def _stop_source(self) -> None:
+        self._close_reference()
         source = self._source
         if source is None or self._listener is None:
             return
@@ -516,6 +598,7 @@ class CaptureController(QObject):
             # The recorder ended by itself: a write failed (a full disk, say).
             self.stop_recording()
         if self._recorder is not None:
+            self._say_video_failures(self._videos)
             self.recording_progress.emit(self.recording_elapsed_s, self.recording_frames)
         now = self._clock()
         serial = self._latest.serial
@@ -592,10 +675,61 @@ class CaptureController(QObject):
             return
         self._recorder = self._last_recorder = recorder
         self._take_path = path
+        self._videos = self._last_videos = self._start_videos(path)
         self._auto.recording_started()
         self._update_auto_state()
         self.recording_changed.emit(True)
         self.recording_progress.emit(0.0, 0)
+
+    def _start_videos(self, take: Path) -> list[VideoRecorder]:
+        """Videos beside ``take``: the source's colour (else depth) stream and the
+        reference webcam; one that cannot start is a notice (the take goes on)."""
+        kinds = self._source.image_kinds
+        wanted = [(self._source, kind) for kind in (COLOR, DEPTH) if kind in kinds][:1]
+        if self._reference is not None:
+            wanted.append((self._reference, WEBCAM))
+        videos = []
+        for source, kind in wanted:
+            try:
+                video = VideoRecorder(source, take, kind)
+                video.start()
+            except Exception as exc:  # a video must never cost the take
+                log.exception("the %s video of %s did not start", kind, take.name)
+                self.notice.emit(f"{take.name}: the {kind} video did not start ({exc}); "
+                                 f"the take records without it")
+                continue
+            videos.append(video)
+        self._video_failures_said = set()
+        self._say_video_failures(videos)
+        return videos
+
+    def _say_video_failures(self, videos: list[VideoRecorder]) -> None:
+        """A notice, once, for each video that ended by itself (a full disk, a bad frame)."""
+        for video in videos:
+            if video.error is not None and video.path.name not in self._video_failures_said:
+                self._video_failures_said.add(video.path.name)
+                self.notice.emit(f"{video.error}; the take goes on without this video")
+
+    def _finish_videos(self, take: Path) -> None:
+        """Stop the take's videos, say what went wrong, checksum each one written into
+        the take's journal."""
+        videos, self._videos = self._videos, []
+        for video in videos:
+            video.stop()
+        self._say_video_failures(videos)
+        for video in videos:
+            for warning in video.warnings:
+                self.notice.emit(warning)
+            if not video.finished.is_set():
+                self.notice.emit(f"{video.path.name}: still being written (the disk is slow); "
+                                 f"it is not checksummed into the take's journal")
+                continue
+            if video.frames_written and video.path.is_file() and keeps_journal(take):
+                try:
+                    record_written(take, video.path, "video")
+                except (DancecapError, OSError) as exc:
+                    self.notice.emit(f"{error_line(exc, video.path)} (its checksum is not in "
+                                     f"the take's journal)")
 
     def _next_take_number(self, folder: Path, title: str) -> int | None:
         """"take 4" after the folder's "take 3" of ``title``, from its catalogue as it is
@@ -623,6 +757,7 @@ class CaptureController(QObject):
         if recorder is None:
             return None
         recorder.stop()
+        self._finish_videos(recorder.path)
         self._recorder = None
         self._update_auto_state()
         self.recording_changed.emit(False)

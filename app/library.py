@@ -904,7 +904,7 @@ class LibraryPane(QtWidgets.QWidget):
         stem = take.name[:-len(TAKE_SUFFIX)]
         if new_stem is None:
             new_stem, ok = QtWidgets.QInputDialog.getText(
-                self, "Rename take", "New name (its BVH files and journal are renamed with it):",
+                self, "Rename take", "New name (its BVH files, videos and journal are renamed with it):",
                 text=stem)
             if not ok or new_stem.strip() == stem:
                 return None

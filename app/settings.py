@@ -23,6 +23,8 @@ from convert.errors import ConvertError
 from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
+from kinect.images import DEPTH, IMAGE_KINDS
+from kinect.webcam import list_webcams
 
 MAX_COUNTDOWN_S = 60
 MAX_AUTO_STOP_S = 3600.0
@@ -97,6 +99,12 @@ def _text(value) -> str:
     return value
 
 
+def _text_or_none(value) -> str:
+    if not isinstance(value, str):
+        raise ValueError(f"expected a string, got {value!r}")
+    return value.strip()
+
+
 class _Setting:
     """A property stored under its attribute name; ``default`` may be a callable."""
 
@@ -144,6 +152,10 @@ class Settings(QObject):
     the next start); ``follow_dancers`` whether the live camera follows them.
     ``output_dir`` is the takes folder when no ``--output`` is given; the
     session's folder is the capture controller's ``takes_dir``.
+    ``image_view`` whether the sensor's image shows beside the 3D view, and
+    ``image_kind`` which of its images (:data:`kinect.images.IMAGE_KINDS`) the
+    user last chose; ``reference_camera`` the webcam recorded with each take
+    as a reference (a name from :func:`kinect.webcam.list_webcams`), "" for none.
     """
 
     changed = Signal(str)
@@ -163,6 +175,9 @@ class Settings(QObject):
     follow_dancers = _Setting(_bool, False)
     clean = _Setting(_bool, CLEAN_DEFAULT)
     live_filter = _Setting(_bool, True)
+    image_view = _Setting(_bool, True)
+    image_kind = _Setting(_choice(IMAGE_KINDS), DEPTH)
+    reference_camera = _Setting(_text_or_none, "")
 
     def __init__(self, qsettings: QSettings | None = None, parent=None):
         super().__init__(parent)
@@ -256,11 +271,16 @@ class SettingsDialog(QDialog):
     folder chosen is :meth:`takes_dir`, for the caller to apply (the capture
     controller creates it and keeps it in the settings).  Without
     ``takes_dir`` the dialog shows and writes ``settings.output_dir``.
+    ``webcams`` are the cameras offered as the reference camera (default: the
+    machine's, :func:`kinect.webcam.list_webcams`).
     """
 
-    def __init__(self, settings: Settings, parent=None, *, takes_dir: Path | None = None):
+    def __init__(self, settings: Settings, parent=None, *, takes_dir: Path | None = None,
+                 webcams: list | None = None):
         super().__init__(parent)
         self.settings = settings
+        if webcams is None:
+            webcams = list_webcams()
         self._session_folder = takes_dir
         self.setWindowTitle("dancecap settings")
         form = QFormLayout(self)
@@ -286,8 +306,20 @@ class SettingsDialog(QDialog):
         self.output_dir.setToolTip("Where takes and their BVH files go; created if missing")
         self.live_filter = QCheckBox("Smooth the live view (display only; takes keep every raw frame)")
         self.live_filter.setChecked(settings.live_filter)
+        self.reference_camera = QComboBox()
+        self.reference_camera.setToolTip("A webcam recorded beside each take as a reference "
+                                         "video (a second angle, or colour for a sensor "
+                                         "without it)")
+        self.reference_camera.addItem("None", "")
+        for webcam in webcams:
+            self.reference_camera.addItem(f"{webcam.description} ({webcam.device})", webcam.device)
+        current = settings.reference_camera
+        if current and self.reference_camera.findData(current) < 0:
+            self.reference_camera.addItem(f"{current} (not connected)", current)
+        self.reference_camera.setCurrentIndex(max(self.reference_camera.findData(current), 0))
         self.conversion.add_rows(form)
         form.addRow("Live view", self.live_filter)
+        form.addRow("Reference camera", self.reference_camera)
         form.addRow("Countdown", self.countdown_s)
         form.addRow("", self.beep)
         form.addRow("Auto-start", self.auto_start)
@@ -303,6 +335,7 @@ class SettingsDialog(QDialog):
         s = self.settings
         self.conversion.store(s)
         s.live_filter = self.live_filter.isChecked()
+        s.reference_camera = self.reference_camera.currentData()
         s.countdown_s = self.countdown_s.value()
         s.beep = self.beep.isChecked()
         s.auto_start = self.auto_start.isChecked()

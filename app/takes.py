@@ -1,8 +1,8 @@
 """A take's files on disk, moved together: rename, and the trash with its undo.
 
 Plain functions without widgets, for the Library pane (:mod:`app.library`):
-:func:`take_files` (a take, its BVH files and its journal: what moves
-together), :func:`rename_take` (all or nothing; the journal learns the new
+:func:`take_files` (a take, its BVH files, its videos and its journal: what
+moves together), :func:`rename_take` (all or nothing; the journal learns the new
 names, so the checksums it recorded follow the files) and :class:`Trash`
 (the desktop trash, with restore).
 """
@@ -20,19 +20,21 @@ from convert.names import bvh_paths, dancer_number
 from kinect.errors import KinectError
 from kinect.library import journal, journal_path
 from kinect.take import TAKE_SUFFIX
+from kinect.video import video_path, video_paths
 
 
 def take_files(take: Path) -> list[Path]:
-    """A take, the BVH files converted from it and its journal (if it has one): what is
-    renamed and deleted together."""
+    """A take, the BVH files converted from it, the videos recorded beside it and its
+    journal (if it has one): what is renamed and deleted together."""
     take = Path(take)
     log = journal_path(take)
-    return [take, *bvh_files_of(take), *([log] if log.is_file() else [])]
+    return [take, *bvh_files_of(take), *video_paths(take).values(),
+            *([log] if log.is_file() else [])]
 
 
 def rename_take(take: Path, new_stem: str) -> Path:
-    """Rename ``take``, its BVH files and its journal to ``new_stem``; returns the new
-    take path.
+    """Rename ``take``, its BVH files, its videos and its journal to ``new_stem``;
+    returns the new take path.
 
     The journal then records a ``rename`` event (old file name -> new), so the
     checksums it holds name the files by their new names.  All or nothing: an
@@ -53,6 +55,7 @@ def rename_take(take: Path, new_stem: str) -> Path:
         moves.append((bvh[0], bvh_paths(take.parent, new_stem, 1)[0]))
     else:
         moves += [(p, p.with_name(f"{new_stem}_dancer{k}{p.suffix}")) for p, k in zip(bvh, numbered)]
+    moves += [(p, video_path(new_take, kind)) for kind, p in video_paths(take).items()]
     has_journal = journal_path(take).is_file()
     if has_journal:
         moves.append((journal_path(take), journal_path(new_take)))

@@ -72,13 +72,13 @@ class SyntheticImageSource(ReplaySource):
 
     ``images`` precomputed images cycled instead of drawing each frame (for a
     benchmark: the drawing would steal the UI thread's time, as no sensor does);
-    0 draws every image from its frame.
+    0 draws every image from its frame.  ``live=False`` makes it a replay that
+    waits for its consumers (to write a whole video at ``speed=None``).
     """
 
-    live = True
-
-    def __init__(self, motion, *, kinds=(DEPTH,), images: int = 0, **kwargs):
+    def __init__(self, motion, *, kinds=(DEPTH,), images: int = 0, live: bool = True, **kwargs):
         super().__init__(motion, **kwargs)
+        self.live = live
         self._kinds = tuple(kinds)
         self._cache: list[tuple[np.ndarray, np.ndarray]] = []
         for i in range(min(images, motion.n_frames)):
@@ -120,3 +120,29 @@ class SyntheticImageSource(ReplaySource):
             self._deliver_image(image)
             self.images_delivered += 1
 
+
+
+def take_with_video(path, motion, kinds=(DEPTH,)):
+    """Write ``motion`` as the take ``path`` with a video of each of ``kinds`` beside it,
+    made from the synthetic images of its frames (every frame, as fast as it goes)."""
+    import time
+
+    from kinect.source import SourceState
+    from kinect.take import write_take
+    from kinect.video import VideoRecorder
+
+    write_take(path, motion)
+    source = SyntheticImageSource(motion, kinds=kinds, speed=None, live=False)
+    videos = [VideoRecorder(source, path, kind) for kind in kinds]
+    for video in videos:
+        video.start()
+    source.start()
+    deadline = time.monotonic() + 120
+    while source.status.state is not SourceState.FINISHED:
+        assert time.monotonic() < deadline and source.status.state is not SourceState.FAILED
+        time.sleep(0.01)
+    source.stop()
+    for video in videos:
+        video.stop(timeout=60)
+        assert video.error is None, video.error
+    return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -488,3 +489,161 @@ def test_takes_of_one_title_are_numbered_and_checksummed_as_recorded(qtbot, cont
         assert files[take.name].sha256 == sha256_file(take)[0]
         assert {f.kind for f in files.values()} == {"take", "bvh"}
     assert numbers == [1, 2]
+
+
+# -- video beside the take (issue 12) ----------------------------------------------------------
+
+def record_images(qtbot, controller, kinds, frames=45):
+    """Record ``frames`` frames of the demo played as a live sensor with ``kinds`` images;
+    returns the take once its conversion is done."""
+    from tests.image_sources import SyntheticImageSource
+
+    controller.play_source(SyntheticImageSource(open_recording(DEMO_TAKE), kinds=kinds,
+                                                loop=True), label="synthetic sensor")
+    wait_for_frames(qtbot, controller)
+    record_for(qtbot, controller, frames, title="with video")
+    with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS) as done:
+        controller.stop_recording()
+    return done.args[0]
+
+
+def test_a_take_of_a_sensor_with_colour_has_its_colour_video_beside_it(qtbot, controller):
+    from kinect.images import COLOR, DEPTH
+    from kinect.library import journal
+    from kinect.library.fixity import sha256_file
+    from kinect.video import VideoReader, video_path, video_paths
+
+    take = record_images(qtbot, controller, (DEPTH, COLOR))
+    assert set(video_paths(take)) == {COLOR}  # colour when there is colour, not both
+    video = video_path(take, COLOR)
+    kinds, written, dropped = controller.video_counts[0]
+    with open_take(take) as t:
+        times_s = np.asarray(t.motion.times_s)
+        assert t.frames == controller.recording_frames  # every skeleton frame
+    with VideoReader(video) as reader:
+        assert kinds == COLOR and len(reader) == written and written >= 40
+        # Each video frame is one of the take's instants (to the video's 1 µs tick): one
+        # clock for both.
+        nearest = np.abs(reader.times_s[:, None] - times_s[None, :]).min(axis=1)
+        assert nearest.max() <= reader.tick_s
+        assert reader.camera is not None
+    assert controller.frames_dropped == 0 and dropped == 0
+    videos = [r for r in journal.read(take).files.values() if r.kind == "video"]
+    assert [(Path(r.path).name, r.sha256) for r in videos] == [(video.name, sha256_file(video)[0])]
+
+
+def test_a_depth_video_keeps_the_depth_recorded_with_each_skeleton_frame(qtbot, controller):
+    from kinect.images import DEPTH
+    from kinect.video import VideoReader, video_path
+    from tests.image_sources import render_depth
+
+    take = record_images(qtbot, controller, (DEPTH,), frames=20)
+    with open_take(take) as t:
+        motion = t.motion
+    with VideoReader(video_path(take, DEPTH)) as reader:
+        for k in (0, len(reader) // 2, len(reader) - 1):
+            image = reader.frame(k)
+            i = int(np.flatnonzero(np.isclose(motion.times_s, image.time_s, atol=1e-3))[0])
+            depth, _ = render_depth(motion.positions_m[i], motion.states[i])
+            assert np.array_equal(image.pixels, depth)  # lossless, and the same instant
+
+
+def test_a_video_that_cannot_be_written_is_a_notice_and_the_take_goes_on(qtbot, controller,
+                                                                      monkeypatch):
+    import errno
+
+    from kinect.images import COLOR
+    from kinect.video import video_paths
+
+    def disk_full(path):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr("kinect.video._open_file", disk_full)
+    notices = []
+    controller.notice.connect(notices.append)
+    take = record_images(qtbot, controller, (COLOR,))
+    assert not video_paths(take)
+    assert any("No space left on device" in n and "the take goes on" in n for n in notices)
+    with open_take(take) as t:
+        t.verify()
+        assert t.frames == controller.recording_frames >= 45
+
+
+def test_a_sources_without_images_records_no_video(qtbot, controller):
+    from kinect.video import video_paths
+
+    controller.open_source("demo")
+    wait_for_frames(qtbot, controller)
+    record_for(qtbot, controller, 10)
+    with qtbot.waitSignal(controller.conversion_finished, timeout=TIMEOUT_MS) as done:
+        controller.stop_recording()
+    assert controller.video_counts == [] and not video_paths(done.args[0])
+
+
+def test_the_videos_move_with_the_take_on_rename_and_delete(qtbot, controller):
+    from app.takes import rename_take, take_files
+    from kinect.images import COLOR
+    from kinect.library import journal, journal_path
+    from kinect.video import video_path
+
+    take = record_images(qtbot, controller, (COLOR,), frames=15)
+    video = video_path(take, COLOR)
+    assert video in take_files(take) and journal_path(take) == take_files(take)[-1]
+    new = rename_take(take, "renamed")
+    assert not video.exists() and video_path(new, COLOR).is_file()
+    assert video_path(new, COLOR) in take_files(new)
+    # The journal follows: the video's checksum now names the renamed file.
+    assert "renamed.color.mp4" in {Path(p).name for p in journal.read(new).files}
+
+
+def test_the_reference_webcam_is_recorded_beside_the_take(qtbot, settings, tmp_path):
+    # No webcam here: FFmpeg's test pattern goes through the same capture path.
+    from kinect.images import WEBCAM
+    from kinect.video import VideoReader, video_paths
+    from kinect.webcam import WebcamSource
+
+    opened = []
+
+    def test_pattern(device, **kwargs):
+        opened.append(device)
+        return WebcamSource("testsrc2=size=160x120:rate=30", format="lavfi", **kwargs)
+
+    settings.reference_camera = "/dev/video0"
+    c = CaptureController(settings, output_dir=tmp_path / "takes", open_webcam=test_pattern)
+    try:
+        changes = []
+        c.reference_changed.connect(changes.append)
+        c.open_source("demo")
+        assert opened == ["/dev/video0"] and c.reference_source is not None
+        assert c.reference_source.skeleton_source is c.source  # on the skeleton's clock
+        wait_for_frames(qtbot, c)
+        record_for(qtbot, c, 45)
+        qtbot.waitUntil(lambda: c.video_counts and c.video_counts[0][1] >= 20, timeout=10000)
+        with qtbot.waitSignal(c.conversion_finished, timeout=TIMEOUT_MS) as done:
+            c.stop_recording()
+        take = done.args[0]
+        assert set(video_paths(take)) == {WEBCAM}
+        with open_take(take) as t:
+            first_s, last_s = t.motion.times_s[0], t.motion.times_s[-1]
+        with VideoReader(video_paths(take)[WEBCAM]) as reader:
+            assert len(reader) >= 20
+            # Webcam frames carry skeleton times: within the take, give or take a frame.
+            assert first_s - 0.2 <= reader.times_s[0] and reader.times_s[-1] <= last_s + 0.2
+        settings.reference_camera = ""
+        assert c.reference_source is None and changes[-1] is None
+    finally:
+        c.shutdown()
+
+
+def test_a_reference_webcam_that_will_not_open_is_one_error_and_the_session_goes_on(
+        qtbot, settings, tmp_path):
+    settings.reference_camera = "/dev/video9"
+    c = CaptureController(settings, output_dir=tmp_path / "takes")
+    try:
+        errors = []
+        c.error.connect(errors.append)
+        c.open_source("demo")
+        assert c.reference_source is None and c.source.running
+        assert errors == ["Reference camera: no camera at /dev/video9"]
+    finally:
+        c.shutdown()

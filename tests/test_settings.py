@@ -13,16 +13,19 @@ pytest.importorskip("pytestqt")
 from PySide6.QtCore import QSettings  # noqa: E402
 
 from app.settings import Settings, SettingsDialog  # noqa: E402
+from kinect.webcam import Webcam  # noqa: E402
 from convert.pipeline import CLEAN_DEFAULT  # noqa: E402
 
 DEFAULTS = dict(profile="motionbuilder", units="cm", method="exact", rotation_order="ZXY",
                 fps_out=30.0, countdown_s=3, beep=True, auto_start=False, auto_stop_s=0.0,
                 last_source="demo", pending_conversions=[], follow_dancers=False,
-                clean=CLEAN_DEFAULT, live_filter=True)
+                clean=CLEAN_DEFAULT, live_filter=True, image_view=True, image_kind="depth",
+                reference_camera="")
 CHANGED = dict(profile="kinect", units="m", method="paper", rotation_order="XYZ", fps_out=60.0,
                countdown_s=5, beep=False, auto_start=True, auto_stop_s=2.5,
                last_source="/data/take.ktake", pending_conversions=["/data/a, b.ktake"],
-               follow_dancers=True, clean=not CLEAN_DEFAULT, live_filter=False)
+               follow_dancers=True, clean=not CLEAN_DEFAULT, live_filter=False, image_view=False,
+               image_kind="color", reference_camera="/dev/video2")
 
 
 def ini_settings(path: Path) -> Settings:
@@ -74,7 +77,8 @@ def test_rotation_order_is_stored_upper_case(qapp, tmp_path):
                                          ("method", "fast"), ("rotation_order", "XY"),
                                          ("fps_out", 0), ("countdown_s", -1), ("countdown_s", 1.5),
                                          ("auto_stop_s", -1.0), ("output_dir", ""),
-                                         ("beep", "loud"), ("last_source", "")])
+                                         ("beep", "loud"), ("last_source", ""),
+                                         ("image_kind", "infrared"), ("reference_camera", 3)])
 def test_setting_a_bad_value_raises_and_keeps_the_old_one(qapp, tmp_path, name, value):
     s = ini_settings(tmp_path / "s.ini")
     before = getattr(s, name)
@@ -95,9 +99,14 @@ def test_changed_is_emitted_once_per_real_change(qtbot, tmp_path):
 
 def test_the_dialog_edits_every_setting_on_ok_only(qtbot, tmp_path):
     s = ini_settings(tmp_path / "s.ini")
-    dialog = SettingsDialog(s)
+    dialog = SettingsDialog(s, webcams=[Webcam("/dev/video0", "Studio cam", "v4l2"),
+                                        Webcam("/dev/video2", "Side cam", "v4l2")])
     qtbot.addWidget(dialog)
     assert dialog.countdown_s.value() == 3 and dialog.output_dir.text() == str(s.output_dir)
+    assert [dialog.reference_camera.itemText(i) for i in range(3)] == [
+        "None", "Studio cam (/dev/video0)", "Side cam (/dev/video2)"]
+    assert dialog.reference_camera.currentData() == ""
+    dialog.reference_camera.setCurrentIndex(2)
     dialog.conversion.profile.setCurrentText("kinect")
     dialog.conversion.units.setCurrentText("m")
     dialog.conversion.method.setCurrentText("paper")
@@ -115,7 +124,8 @@ def test_the_dialog_edits_every_setting_on_ok_only(qtbot, tmp_path):
     assert s.profile == "motionbuilder"
     dialog.accept()
     again = ini_settings(tmp_path / "s.ini")
-    in_dialog = set(CHANGED) - {"last_source", "pending_conversions", "follow_dancers"}
+    in_dialog = set(CHANGED) - {"last_source", "pending_conversions", "follow_dancers",
+                                "image_view", "image_kind"}
     assert {name: getattr(again, name) for name in in_dialog} == {
         name: CHANGED[name] for name in in_dialog}
     assert again.output_dir == tmp_path / "out"
@@ -140,3 +150,13 @@ def test_the_dialog_shows_the_session_folder_and_leaves_it_to_the_caller(qtbot, 
     dialog.accept()
     assert dialog.takes_dir() == tmp_path / "chosen"
     assert s.output_dir == tmp_path / "from-settings"
+
+
+def test_a_reference_camera_no_longer_connected_is_still_shown(qtbot, tmp_path):
+    s = ini_settings(tmp_path / "s.ini")
+    s.reference_camera = "/dev/video7"
+    dialog = SettingsDialog(s, webcams=[])
+    qtbot.addWidget(dialog)
+    assert dialog.reference_camera.currentText() == "/dev/video7 (not connected)"
+    dialog.accept()
+    assert s.reference_camera == "/dev/video7"
