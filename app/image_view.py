@@ -381,6 +381,8 @@ class ImageView(QtWidgets.QWidget):
         self._consumer: _OnlyKind | None = None
         self._provider = None
         self._shown_serial = 0
+        self.images_shown = 0
+        """New images painted (for the benchmark)."""
         self.kind_box = QtWidgets.QComboBox()
         self.kind_box.setToolTip("Which of the sensor's images to show")
         self.kind_box.activated.connect(lambda i: self._choose(self.kind_box.itemData(i)))
@@ -464,6 +466,7 @@ class ImageView(QtWidgets.QWidget):
             overlay = overlay_on(camera, parents, frame.positions_m, frame.states, hints=found,
                                  image_size=(image.width, image.height))
         self.canvas.show_image(image, overlay)
+        self.images_shown += 1
         return True
 
     def _choose(self, kind: str) -> None:

@@ -14,6 +14,15 @@ Keys (:data:`SHORTCUTS`, the table the Help dialog lists) are QActions on
 the pane with a widget-with-children context: they work while the pane or
 one of its controls has the focus, never in a text field elsewhere.
 
+Video.  A take recorded with video beside it (:func:`kinect.video.video_paths`)
+shows it in :attr:`ReviewPane.video_view`, which the window places where the
+live camera image is: the video frame shown is the one recorded at the time
+of the skeleton frame showing (:meth:`kinect.video.VideoReader.frame_at`), so
+the one playback clock drives both through play, pause, scrubbing, speed and
+steps, with that frame's skeletons drawn on it through the camera model
+stored in the video.  With several videos (colour, depth, webcam) a combo
+chooses which.
+
 Export asks for the options and folder (default: the session's takes
 folder, created if missing), asks "Replace / Keep both / Cancel" before
 converting over existing files, then converts on a worker
@@ -33,6 +42,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from app.image_view import KIND_LABELS, NO_OVERLAY, ImageCanvas, overlay_on
 from app.palette import body_hex
 from app.questions import ButtonRole, ask
 from app.settings import ConversionFields, Settings, folder_field
@@ -44,8 +54,10 @@ from convert.errors import ConvertError
 from convert.motion import NOT_TRACKED, Motion
 from convert.names import bvh_paths, free_stem
 from convert.timing import dancers
+from kinect.errors import KinectError
 from kinect.playback import Clock, Playback, check_speed
 from kinect.take import TAKE_SUFFIX
+from kinect.video import VideoReader, video_paths
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +86,7 @@ SHORTCUTS: list[tuple[str, str]] = [(" or ".join(keys), what) for keys, what, _ 
 """(keys, what) of every playback key, for Help > Keyboard shortcuts."""
 
 REPLACE, KEEP_BOTH, CANCEL = "replace", "keep both", "cancel"
+NO_VIDEO_MESSAGE = "No video was recorded beside this recording"
 
 
 def _export_name(motion: Motion | None, path: str | Path | None) -> str:
@@ -194,6 +207,10 @@ class ReviewPane(QtWidgets.QWidget):
         self._created: Path | None = None  # the folder the export made, to say so
         self._progress: WorkerProgress | None = None
         self._closing = False
+        self._readers: dict[str, VideoReader] = {}
+        self._video_problems: list[str] = []
+        self.video_view = ImageCanvas()
+        self.video_view.show_message(NO_VIDEO_MESSAGE)
         self.setFocusPolicy(QtCore.Qt.FocusPolicy.StrongFocus)
         self._timer = QtCore.QTimer(self)
         self._timer.setInterval(TICK_MS)
@@ -261,6 +278,10 @@ class ReviewPane(QtWidgets.QWidget):
             "00:00.0 / 00:00.0 (frame 00000/00000)"))
         self.export_button = QtWidgets.QPushButton("Export BVH…")
         self.export_button.clicked.connect(self.export_bvh)
+        self.video_box = QtWidgets.QComboBox()
+        self.video_box.setToolTip("Which video recorded with the take to show")
+        self.video_box.currentIndexChanged.connect(lambda _: self._show_video())
+        self.video_box.hide()
 
         transport = QtWidgets.QHBoxLayout()
         for widget in (self.back_button, self.play_button, self.forward_button):
@@ -269,6 +290,7 @@ class ReviewPane(QtWidgets.QWidget):
         transport.addWidget(self.time_label)
         transport.addWidget(self.speed_box)
         transport.addWidget(self.loop_box)
+        transport.addWidget(self.video_box)
         transport.addWidget(self.export_button)
 
         self.body_box = QtWidgets.QComboBox()
@@ -386,6 +408,7 @@ class ReviewPane(QtWidgets.QWidget):
         self.body_box.setVisible(self.body_box.count() > 1)
         self._set_banner(motion, path)
         self._set_units_choice(motion, bvh_units)
+        self._open_videos(self._path if motion is not None else None)
         self.set_marks([])
         self._update_plot()
         self._update_controls()
@@ -531,6 +554,7 @@ class ReviewPane(QtWidgets.QWidget):
     def shutdown(self) -> None:
         """Stop playback and any export (waiting for it to end): for closing the window."""
         self.pause()
+        self._close_videos()
         if self._worker is None:
             return
         self._closing = True
@@ -556,7 +580,76 @@ class ReviewPane(QtWidgets.QWidget):
         self._frame = frame
         self._update_controls()
         if changed:
+            self._show_video()
             self.frame_changed.emit(frame)
+
+    # -- video ----------------------------------------------------------------------------
+
+    @property
+    def video_kinds(self) -> tuple[str, ...]:
+        """The kinds of the videos recorded beside the recording under review."""
+        return tuple(self._readers)
+
+    @property
+    def video_kind(self) -> str | None:
+        """The video shown (None without one)."""
+        return self.video_box.currentData()
+
+    def set_video_kind(self, kind: str) -> None:
+        index = self.video_box.findData(kind)
+        if index >= 0:
+            self.video_box.setCurrentIndex(index)
+
+    def _open_videos(self, path: Path | None) -> None:
+        """The readers of the videos beside the take at ``path``; one that cannot be read
+        is said in the video view (and the others still show)."""
+        self._close_videos()
+        problems = []
+        if path is not None and path.suffix == TAKE_SUFFIX:
+            for kind, video in video_paths(path).items():
+                try:
+                    reader = VideoReader(video)
+                except KinectError as exc:
+                    problems.append(str(exc))
+                    continue
+                problems += reader.warnings
+                self._readers[kind] = reader
+        self._video_problems = problems
+        with QtCore.QSignalBlocker(self.video_box):
+            self.video_box.clear()
+            for kind in self._readers:
+                self.video_box.addItem(f"{KIND_LABELS.get(kind, kind)} video", kind)
+        self.video_box.setVisible(len(self._readers) > 1)
+        self._show_video()
+
+    def _close_videos(self) -> None:
+        readers, self._readers = self._readers, {}
+        for reader in readers.values():
+            reader.close()
+
+    def _show_video(self) -> None:
+        """The video frame recorded at the time of the skeleton frame showing."""
+        reader = self._readers.get(self.video_box.currentData())
+        motion = self._motion
+        if reader is None or motion is None or motion.n_frames == 0:
+            problems = self._video_problems
+            self.video_view.show_message("\n".join(problems) if problems else NO_VIDEO_MESSAGE)
+            return
+        time_s = float(motion.times_s[self._frame])
+        try:
+            image = reader.frame_at(time_s)
+        except KinectError as exc:
+            self.video_view.show_message(str(exc))
+            return
+        if image is None:
+            self.video_view.show_message("The video starts later than this frame")
+            return
+        overlay = NO_OVERLAY
+        if reader.camera is not None:
+            overlay = overlay_on(reader.camera, motion.joint_set.parents,
+                                 motion.positions_m[self._frame], motion.states[self._frame],
+                                 image_size=(image.width, image.height))
+        self.video_view.show_image(image, overlay)
 
     def _slider_moved(self, value: int) -> None:
         self.seek(value)

@@ -27,6 +27,7 @@ from pathlib import Path
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from app.capture import DEMO, DEVICE, CaptureController, bvh_files_of, source_label
+from app.image_view import ImageView
 from app.preview import PreviewPane
 from app.record_panel import RecordPanel
 from app.review import SHORTCUTS as REVIEW_SHORTCUTS
@@ -43,11 +44,15 @@ from kinect.library.metadata import dancer_names
 from kinect.recordings import open_recording
 from kinect.session import AutoState
 from kinect.take import TAKE_SUFFIX
+from kinect.view_hints import hints as view_hints
 
 log = logging.getLogger(__name__)
 
 PAINT_INTERVAL_MS = 15          # ~60 Hz: the display rate, not the sensor's
 OPEN_FILTER = ("Recordings (*.ktake *.bvh *.txt *.csv);;Takes (*.ktake);;BVH (*.bvh);;All files (*)")
+# A source can also be an OpenNI2 recording, played with its depth (and colour) images.
+REPLAY_FILTER = ("Recordings (*.ktake *.oni *.bvh *.txt *.csv);;Takes (*.ktake);;"
+                 "OpenNI2 recordings (*.oni);;BVH (*.bvh);;All files (*)")
 CHOOSE_FILE = "choose"
 MIN_WINDOW_SIZE = (960, 600)
 # The docks give way before the 3D views: at most this share of the window each.
@@ -90,6 +95,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self.live_view = SkeletonView()
         self.live_view.setMinimumSize(320, 240)
+        self.image_view = ImageView(preferred_kind=settings.image_kind, hints=view_hints)
+        self.image_view.kind_changed.connect(self._image_kind_chosen)
         self.preview = PreviewPane(profile=settings.profile, units=settings.units,
                                    method=settings.method)
         self.review = ReviewPane(settings, takes_dir=lambda: controller.takes_dir)
@@ -97,9 +104,20 @@ class MainWindow(QtWidgets.QMainWindow):
         self.record_panel = RecordPanel(controller, settings)
         self.library_pane = LibraryPane(controller, settings)
 
+        # The sensor's image (a review's video in its place) over the preview: the 3D
+        # view keeps its width.
+        self.image_stack = QtWidgets.QStackedWidget()
+        self.image_stack.addWidget(self.image_view)
+        self.image_stack.addWidget(self.review.video_view)
+        self.image_stack.setVisible(settings.image_view)
+        right = QtWidgets.QSplitter(QtCore.Qt.Orientation.Vertical)
+        right.addWidget(self.image_stack)
+        right.addWidget(self.preview)
+        right.setChildrenCollapsible(False)
+        right.setSizes([300, 300])
         top = QtWidgets.QSplitter(QtCore.Qt.Orientation.Horizontal)
         top.addWidget(self.live_view)
-        top.addWidget(self.preview)
+        top.addWidget(right)
         top.setStretchFactor(0, 1)
         top.setStretchFactor(1, 1)
         top.setChildrenCollapsible(False)
@@ -152,6 +170,7 @@ class MainWindow(QtWidgets.QMainWindow):
         c.conversion_failed.connect(self._quit_when_converted)
         c.conversion_cancelled.connect(self._quit_when_converted)
         c.takes_dir_changed.connect(self._takes_dir_changed)
+        c.reference_changed.connect(self._reference_changed)
         self.library_pane.review_requested.connect(self.open_for_review)
         self.library_pane.message.connect(lambda text: self.statusBar().showMessage(text, 10000))
         self.library_pane.notice.connect(self._library_notice)
@@ -239,6 +258,11 @@ class MainWindow(QtWidgets.QMainWindow):
                             ("&Top", self.live_view.view_top), ("&Reset", self.live_view.reset_view)):
             view_menu.addAction(label, slot)
         view_menu.addAction(self.follow_action)
+        self.image_action = view_menu.addAction("Camera &image")
+        self.image_action.setCheckable(True)
+        self.image_action.setToolTip("The sensor's depth or colour image beside the 3D view")
+        self.image_action.setChecked(self.settings.image_view)
+        self.image_action.toggled.connect(self._image_view_toggled)
         view_menu.addSeparator()
         view_menu.addAction(self.record_dock.toggleViewAction())
         view_menu.addAction(self.library_dock.toggleViewAction())
@@ -248,7 +272,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _build_status_bar(self) -> None:
         self.status_labels = {}
-        for key in ("source", "fps", "dropped", "dancers", "recording"):
+        for key in ("source", "fps", "dropped", "dancers", "recording", "video"):
             label = QtWidgets.QLabel()
             label.setContentsMargins(6, 0, 6, 0)
             self.statusBar().addPermanentWidget(label)
@@ -279,7 +303,7 @@ class MainWindow(QtWidgets.QMainWindow):
         try:
             if kind == CHOOSE_FILE:
                 path, _ = QtWidgets.QFileDialog.getOpenFileName(
-                    self, "Replay a recording", str(self.controller.takes_dir), OPEN_FILTER)
+                    self, "Replay a recording", str(self.controller.takes_dir), REPLAY_FILTER)
                 if path:
                     self.controller.open_source(Path(path))
             elif kind != self.controller.source_spec:
@@ -294,8 +318,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._fill_source_box()
         if not self._reviewing:
             self.preview.set_joint_set(source.joint_set)
+        self.image_view.set_sources(source, self.controller.reference_source)
         self.live_view.clear_history()
         self._update_status()
+
+    def _reference_changed(self, reference) -> None:
+        if self.controller.source is not None:
+            self.image_view.set_sources(self.controller.source, reference)
 
     # -- live display -----------------------------------------------------------------------
 
@@ -306,10 +335,12 @@ class MainWindow(QtWidgets.QMainWindow):
         if latest is None:
             return
         frame, serial = latest
+        joint_set = self.controller.source.joint_set
+        # Images come at their own pace (a webcam's is not the sensor's): looked at every tick.
+        self.image_view.show_latest(frame, joint_set.parents)
         if serial == self._last_serial:
             return
         self._last_serial = serial
-        joint_set = self.controller.source.joint_set
         smoothed = None
         if self.settings.live_filter:
             if self._live_filter is None or self._live_filter.joint_set is not joint_set:
@@ -326,11 +357,19 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.follow_dancers = on
         self.live_view.set_follow(on)
 
+    def _image_view_toggled(self, on: bool) -> None:
+        self.settings.image_view = on
+        self.image_stack.setVisible(on)
+
+    def _image_kind_chosen(self, kind: str) -> None:
+        self.settings.image_kind = kind
+
     def _body_names_changed(self, *_) -> None:
         if not self._reviewing:
             names = self.controller.body_names
             self.live_view.set_body_names(names)
             self.preview.set_body_names(names)
+            self.image_view.set_body_names(names)
 
     # -- recording ---------------------------------------------------------------------------
 
@@ -368,6 +407,11 @@ class MainWindow(QtWidgets.QMainWindow):
         else:
             text = "not recording"
         self.status_labels["recording"].setText(text)
+        videos = c.video_counts if (c.is_recording or c.recording_frames) else []
+        self.status_labels["video"].setText(", ".join(
+            f"{kind} video {written} frames, {dropped} dropped"
+            for kind, written, dropped in videos))
+        self.status_labels["video"].setVisible(bool(videos))
 
     def _update_status(self, *_) -> None:
         c = self.controller
@@ -416,6 +460,7 @@ class MainWindow(QtWidgets.QMainWindow):
                                                        self._library_names(path, motion.meta,
                                                                            motion.n_bodies)})
         self.review.setVisible(True)
+        self.image_stack.setCurrentWidget(self.review.video_view)
         self.back_to_live_action.setVisible(True)
         self.review.set_motion(motion, path=path, bvh_units=units)
         names = motion.meta.get("body_names") or []
@@ -500,6 +545,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._stop_review_cleanup()
         self._reviewing = None
         self.review.setVisible(False)
+        self.image_stack.setCurrentWidget(self.image_view)
         self.back_to_live_action.setVisible(False)
         if self.controller.source is not None:
             self.preview.set_joint_set(self.controller.source.joint_set)
@@ -669,6 +715,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._stop_review_cleanup()
         self.review.shutdown()
         self.library_pane.shutdown()
+        self.image_view.shutdown()
         self.controller.shutdown()
         wait_for_workers()
         super().closeEvent(event)

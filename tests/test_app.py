@@ -586,3 +586,90 @@ def test_the_library_menu_and_dock(qtbot, window):
     assert window.library_dock.windowTitle() == "Library"
     press(qtbot, window, QtCore.Qt.Key.Key_F)
     assert window.library_pane.search.hasFocus()
+
+
+# -- issue 12: the sensor's own image, video beside the take, synced review ----------------------
+
+def test_the_demo_says_it_has_no_camera_image_instead_of_black(qtbot, window):
+    from app.image_view import NO_IMAGE_MESSAGE
+
+    qtbot.waitUntil(lambda: window.controller.latest() is not None, timeout=5000)
+    assert window.image_stack.isVisible() and window.image_stack.currentWidget() is window.image_view
+    assert window.image_view.canvas.message == NO_IMAGE_MESSAGE
+    assert window.image_view.canvas.image is None
+
+
+def test_an_oni_file_chosen_as_the_source_shows_its_depth(qtbot, window, monkeypatch, tmp_path):
+    from tests.oni_child import openni_available, record_dummy_oni
+
+    why = openni_available()
+    if why:
+        pytest.skip(why)
+    path = tmp_path / "studio.oni"
+    record_dummy_oni(path, frames=20)
+    filters = []
+
+    def choose(parent, title, folder, filter_text):
+        filters.append(filter_text)
+        return str(path), ""
+
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getOpenFileName", choose)
+    window._source_chosen(window.source_box.findData("choose"))
+    assert "*.oni" in filters[0]
+    assert window.source_box.currentText() == "File: studio.oni" and window.last_error is None
+    qtbot.waitUntil(lambda: window.image_view.canvas.image is not None, timeout=20000)
+    assert window.image_view.canvas.image.kind == "depth"
+    assert window.image_view.kinds == ("depth",)
+
+
+def test_the_view_menu_hides_the_image_and_the_setting_keeps_it(qtbot, window, settings):
+    window.image_action.setChecked(False)
+    assert not window.image_stack.isVisible() and settings.image_view is False
+    window.image_action.setChecked(True)
+    assert window.image_stack.isVisible() and settings.image_view is True
+
+
+def test_a_take_of_a_sensor_with_images_has_its_video_and_the_review_shows_it_in_step(
+        qtbot, window):
+    from kinect.images import DEPTH
+    from kinect.video import VideoReader, video_path
+    from resources import DEMO_TAKE
+    from tests.image_sources import SyntheticImageSource, render_depth
+
+    demo = open_take(DEMO_TAKE).motion
+    window.controller.play_source(SyntheticImageSource(demo, kinds=(DEPTH,), loop=True),
+                                  label="synthetic sensor")
+    # Live: the depth with both dancers' skeletons on it.
+    qtbot.waitUntil(lambda: window.image_view.canvas.image is not None
+                    and set(window.image_view.canvas.overlay.bone_slots.tolist()) == {0, 1},
+                    timeout=10000)
+    record(qtbot, window, frames=60)
+    qtbot.waitUntil(lambda: "depth video" in window.status_labels["video"].text(), timeout=5000)
+    assert window.status_labels["video"].text().endswith(", 0 dropped")
+    with qtbot.waitSignal(window.controller.conversion_finished, timeout=TIMEOUT_MS) as done:
+        press(qtbot, window, QtCore.Qt.Key.Key_R)
+    take = done.args[0]
+    video = video_path(take, DEPTH)
+    with open_take(take) as t:
+        motion = t.motion
+        assert t.frames == window.controller.recording_frames  # every skeleton frame
+    with VideoReader(video) as reader:
+        # A busy machine may drop a few images (never a skeleton frame): counted.
+        _, written, dropped = window.controller.video_counts[0]
+        assert len(reader) == written >= 55 and written + dropped >= t.frames - 2
+        video_times_s = reader.times_s.copy()
+    assert window.open_for_review(take)
+    assert window.image_stack.currentWidget() is window.review.video_view
+    for k in (motion.n_frames // 2, 5, motion.n_frames - 1):
+        window.review.slider.setValue(k)  # a scrub, as the user drags it
+        assert window.review.current_frame == k
+        shown = window.review.video_view.image
+        # The video frame recorded with skeleton frame k (or, if that one was dropped,
+        # the one before it), with the depth drawn for that very frame.
+        recorded = video_times_s[video_times_s <= motion.times_s[k] + 0.5e-3][-1]
+        assert shown is not None and abs(shown.time_s - recorded) <= 0.5e-3
+        j = int(np.argmin(np.abs(motion.times_s - shown.time_s)))
+        depth, _ = render_depth(motion.positions_m[j], motion.states[j])
+        assert np.array_equal(shown.pixels, depth)
+    window.back_to_live()
+    assert window.image_stack.currentWidget() is window.image_view

@@ -290,3 +290,35 @@ def test_a_live_synthetic_source_shows_depth_with_the_skeleton(qtbot, demo):
     assert view.canvas.image.kind == DEPTH and view.canvas.image.user_map is not None
     assert set(np.unique(view.canvas.overlay.bone_slots)) == {0, 1}
 
+
+
+def test_an_oni_recording_shows_its_depth_through_libopenni2(qtbot, tmp_path):
+    from tests.oni_child import openni_available, record_dummy_oni
+
+    why = openni_available()
+    if why:
+        pytest.skip(why)
+    from kinect.buffers import LatestFrame
+    from kinect.oni import OniSource
+
+    path = tmp_path / "dummy.oni"
+    record_dummy_oni(path, frames=20, color=True)
+    source = OniSource(path, loop=True)
+    view = ImageView()
+    qtbot.addWidget(view)
+    view.show()
+    view.set_sources(source)
+    assert view.kinds == (DEPTH, COLOR) and view.kind == DEPTH
+    latest = LatestFrame()
+    source.add_consumer(latest)
+    source.start()
+    try:
+        qtbot.waitUntil(lambda: view.show_latest(*(latest.get() or (None,))[:1],
+                                                 parents=source.joint_set.parents), timeout=20000)
+    finally:
+        source.stop()
+        view.shutdown()
+    image = view.canvas.image
+    assert image.kind == DEPTH and image.pixels.dtype == np.uint16
+    assert (image.width, image.height) == (source.camera(DEPTH).width, source.camera(DEPTH).height)
+    assert view.canvas.message == ""

@@ -578,3 +578,91 @@ def test_shutdown_stops_an_export(qtbot, pane, boxes, tmp_path):
     assert {p.name for p in tmp_path.iterdir()} <= {"settings.ini", *NAMES}
     assert not [b for b in boxes if b[0] == "warning"]
 
+
+
+# -- the video beside a take (issue 12) --------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def take_with_depth(tmp_path_factory, demo):
+    """The demo's first 5 s as a take with its (lossless) depth video beside it."""
+    from tests.image_sources import take_with_video
+
+    n = 150
+    short = dataclasses.replace(
+        demo, positions_m=demo.positions_m[:n], states=demo.states[:n], times_s=demo.times_s[:n],
+        body_ids=demo.body_ids[:n], orientations_abs=None, orientations_hier=None,
+        floor_planes=None, gravity=None,
+        frame_values={k: v[:n] for k, v in demo.frame_values.items()})
+    path = tmp_path_factory.mktemp("video") / "duet.ktake"
+    return take_with_video(path, short), short
+
+
+def shown_depth_is_frames(pane, motion, index):
+    """The video view shows the depth recorded with skeleton frame ``index``."""
+    from tests.image_sources import render_depth
+
+    image = pane.video_view.image
+    assert image is not None, pane.video_view.message
+    assert abs(image.time_s - motion.times_s[index]) <= 0.5e-3  # Matroska's 1 ms tick
+    depth, _ = render_depth(motion.positions_m[index], motion.states[index])
+    assert np.array_equal(image.pixels, depth)
+
+
+def test_the_video_shows_the_frame_recorded_with_the_skeleton_frame_shown(pane, take_with_depth,
+                                                                         clock):
+    path, motion = take_with_depth
+    pane.set_motion(motion, path=path)
+    assert pane.video_kinds == ("depth",) and pane.video_kind == "depth"
+    shown_depth_is_frames(pane, motion, 0)
+    # A scrub, steps both ways, the end.
+    for move in (lambda: pane.seek(97), pane.step_forward, pane.step_back, pane.step_back,
+                 pane.last_frame, pane.first_frame):
+        move()
+        shown_depth_is_frames(pane, motion, pane.current_frame)
+    # Playing at double speed on the pane's clock: the video follows the same clock.
+    pane.set_speed(2.0)
+    pane.seek(10)
+    pane.play()
+    for _ in range(12):
+        clock.advance(0.1)
+        pane._tick()
+        shown_depth_is_frames(pane, motion, pane.current_frame)
+    assert pane.current_frame == frame_at(motion, times_rel(motion)[10] + 2.4)
+    pane.pause()
+
+
+def test_the_skeleton_is_drawn_on_the_video_through_its_stored_camera(pane, take_with_depth):
+    from app.image_view import overlay_on
+    from tests.image_sources import KINECT_DEPTH_CAMERA
+
+    path, motion = take_with_depth
+    pane.set_motion(motion, path=path)
+    pane.seek(40)
+    expected = overlay_on(KINECT_DEPTH_CAMERA, motion.joint_set.parents, motion.positions_m[40],
+                          motion.states[40])
+    np.testing.assert_allclose(pane.video_view.overlay.joints_uv, expected.joints_uv, atol=1e-3)
+    assert len(expected.joints_uv) > 20
+
+
+def test_a_recording_without_video_says_so(pane, demo):
+    from app.review import NO_VIDEO_MESSAGE
+
+    pane.set_motion(demo, path=DEMO_TAKE)
+    assert pane.video_kinds == () and not pane.video_box.isVisible()
+    assert pane.video_view.image is None and pane.video_view.message == NO_VIDEO_MESSAGE
+
+
+def test_an_unreadable_video_is_one_line_and_the_review_goes_on(pane, take_with_depth, tmp_path):
+    import shutil
+
+    from kinect.video import video_path
+
+    path, motion = take_with_depth
+    copy = tmp_path / "copy.ktake"
+    shutil.copy(path, copy)
+    video_path(copy, "depth").write_bytes(b"not a video at all")
+    pane.set_motion(motion, path=copy)
+    assert pane.video_kinds == ()
+    assert "copy.depth.mkv" in pane.video_view.message
+    pane.seek(30)
+    assert pane.current_frame == 30
