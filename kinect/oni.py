@@ -91,6 +91,8 @@ CROPPING_PROPERTY = "xnCropping"
 FPS = 30.0
 # How long the child waits for the next frame before it takes the file as ended.
 _FRAME_TIMEOUT_S = 2.0
+# The streams and their properties come before the first frame, well within this.
+_LAYOUT_BYTES = 1 << 20
 # How long a child that sent its last message gets to exit by itself.
 _EXIT_WAIT_S = 5.0
 # The child's frame message: JSON header length (u32), payload length (u64).
@@ -129,12 +131,12 @@ def iter_oni_records(data: bytes, *, path: str | os.PathLike | None = None,
         magic, rtype, node_id, fields_size, payload_size, undo = RECORD_HEADER.unpack_from(data, offset)
         if magic != RECORD_MAGIC or fields_size < RECORD_HEADER.size:
             raise KinectError("not an OpenNI2 record (damaged file?)", path=path, where=f"byte {offset}")
+        if rtype == RECORD_NEW_DATA and stop_at_data:
+            return
         record = OniRecord(offset, rtype, node_id, fields_size, payload_size, undo)
         if record.end > len(data):
             raise KinectError("record runs past the end of the file (truncated?)", path=path,
                               where=f"byte {offset}")
-        if rtype == RECORD_NEW_DATA and stop_at_data:
-            return
         if rtype in PROPERTY_RECORDS or rtype == RECORD_NODE_ADDED:
             (length,) = struct.unpack_from("<I", data, offset + RECORD_HEADER.size)
             start = offset + RECORD_HEADER.size + 4
@@ -166,7 +168,7 @@ def read_oni_layout(path: str | os.PathLike) -> list[OniNode]:
     """
     try:
         with open(path, "rb") as f:
-            head = f.read(1 << 20)
+            head = f.read(_LAYOUT_BYTES)
     except OSError as exc:
         raise KinectError(f"cannot read: {exc.strerror or exc}", path=path) from None
     if len(head) < FILE_HEADER.size or not head.startswith(ONI_MAGIC):
@@ -183,9 +185,6 @@ def read_oni_layout(path: str | os.PathLike) -> list[OniNode]:
                     nodes[record.node_id] = (record.name, NODE_TYPE_KINDS[node_type])
             elif record.type in PROPERTY_RECORDS:
                 properties.setdefault(record.node_id, set()).add(record.name)
-    except KinectError as exc:
-        if "past the end" not in str(exc) or len(head) < (1 << 20):
-            raise
     except struct.error:
         raise KinectError("damaged stream record", path=path) from None
     if not nodes:

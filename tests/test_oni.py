@@ -73,12 +73,24 @@ def play(path, **kwargs):
     return images.drain(), frames.drain(), source
 
 
-def matching_run(played: np.ndarray, read: np.ndarray) -> int:
-    """The offset k at which played[i] == read[k + i] for every i (AssertionError if none)."""
-    for k in range(len(read) - len(played) + 1):
-        if all(np.array_equal(played[i], read[k + i]) for i in range(len(played))):
-            return k
-    raise AssertionError("the played frames are not a run of the recorded ones")
+def assert_recorded(images, read_pixels, read_us) -> int:
+    """Every frame the recording child read while the file was being recorded plays
+    back pixel for pixel at its own time (the device's timestamp less the first
+    recorded one's); returns how many.  The file may hold frames the child did not
+    read: OpenNI2 keeps only a stream's newest frame for a reader busy with another."""
+    played_us = np.array([round(i.time_s * 1e6) for i in images])
+    first = next((i, j) for i in range(len(images)) for j in range(len(read_pixels))
+                 if np.array_equal(images[i].pixels, read_pixels[j]))
+    t0_us = read_us[first[1]] - played_us[first[0]]
+    by_time = {int(t): image for t, image in zip(played_us, images)}
+    matched = 0
+    for pixels, t_us in zip(read_pixels, read_us):
+        t = int(t_us - t0_us)
+        if 0 <= t <= played_us[-1]:
+            assert t in by_time, f"the frame read at {t} us is not in the file"
+            assert np.array_equal(by_time[t].pixels, pixels), f"the frame at {t} us differs"
+            matched += 1
+    return matched
 
 
 # -- why the Recorder's own file played nothing ---------------------------------------------------
@@ -127,11 +139,10 @@ def test_round_trip_keeps_every_recorded_frame(depth_oni):
     assert 28 <= n <= 30 and len(images) == len(frames) == n
     assert all(i.kind == "depth" and i.pixels.shape == (240, 320) and i.pixels.dtype == np.uint16
                for i in images)
-    k = matching_run(np.stack([i.pixels for i in images]), read["depth"])
-    # Timestamps: increasing, rebased to 0 by the recorder, the device's own spacing kept.
+    assert assert_recorded(images, read["depth"], read["depth_us"]) >= n - 2
+    # Timestamps: increasing, rebased to 0 by the recorder, the device's spacing (33 ms) kept.
     t_us = np.array([round(i.time_s * 1e6) for i in images])
-    assert t_us[0] == 0 and (np.diff(t_us) > 0).all()
-    np.testing.assert_array_equal(t_us, read["depth_us"][k:k + n] - read["depth_us"][k])
+    assert t_us[0] == 0 and (np.diff(t_us) > 0).all() and (t_us % 33_000 == 0).all()
     assert [i.index for i in images] == list(range(1, n + 1))
     assert source.status.state is SourceState.FINISHED and source.status.frames_dropped == 0
     assert not images[0].pixels.flags.writeable
@@ -170,8 +181,8 @@ def test_colour_and_depth_both_play(color_oni):
     depth = [i for i in images if i.kind == "depth"]
     assert len(color) == source.streams["color"].n_frames and len(frames) == len(depth)
     assert color[0].pixels.shape == (240, 320, 3) and color[0].pixels.dtype == np.uint8
-    matching_run(np.stack([i.pixels for i in color]), found["read"]["color"])
-    matching_run(np.stack([i.pixels for i in depth]), found["read"]["depth"])
+    assert assert_recorded(color, found["read"]["color"], found["read"]["color_us"]) >= len(color) // 2
+    assert assert_recorded(depth, found["read"]["depth"], found["read"]["depth_us"]) >= len(depth) // 2
     assert source.camera("color").width == 320
 
 
