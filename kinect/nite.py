@@ -633,13 +633,19 @@ class _OpenNITracker:
 
 
 def _open_stream(device, sensor, pixel_format):
-    """A started stream of ``sensor`` in the Kinect v1's 640x480 at 30 fps where it has that mode."""
+    """A started stream of ``sensor`` in the Kinect v1's 640x480 at 30 fps where it has that
+    mode (a recording, ``.oni``, keeps the mode it was recorded in)."""
     stream = device.create_stream(sensor)
-    for mode in stream.get_sensor_info().videoModes:
-        if ((mode.resolutionX, mode.resolutionY, mode.fps, mode.pixelFormat)
-                == (IMAGE_WIDTH, IMAGE_HEIGHT, int(FPS), pixel_format)):
-            stream.set_video_mode(mode)
-            break
+    wanted = (IMAGE_WIDTH, IMAGE_HEIGHT, int(FPS), pixel_format)
+
+    def key(mode):
+        return mode.resolutionX, mode.resolutionY, mode.fps, mode.pixelFormat
+
+    if not device.is_file() and key(stream.get_video_mode()) != wanted:
+        for mode in stream.get_sensor_info().videoModes:
+            if key(mode) == wanted:
+                stream.set_video_mode(mode)
+                break
     stream.start()
     return stream
 

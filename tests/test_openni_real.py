@@ -122,3 +122,26 @@ def test_the_device_streams_are_copied_as_images():
     assert found["depth"]["equal"] and found["color"]["equal"]
     assert found["depth"]["distinct"] > 1
     assert found["depth"]["camera"] == [320, 240, pytest.approx(1.0225999), True]
+
+
+def test_a_recordings_streams_keep_their_mode(tmp_path):
+    """kinect.nite opens an .oni's streams as recorded (its file driver refuses a mode change),
+    with the camera the file reports."""
+    from tests.oni_child import record_dummy_oni
+
+    path = tmp_path / "take.oni"
+    record_dummy_oni(path, frames=5)
+    found = run_child(f"""
+        import json
+        from openni import openni2
+        from kinect import nite
+        openni2.initialize({str(OPENNI_DIR)!r})
+        device = openni2.Device({str(path)!r}.encode())
+        stream = nite._open_stream(device, openni2.SENSOR_DEPTH,
+                                   openni2.c_api.OniPixelFormat.ONI_PIXEL_FORMAT_DEPTH_1_MM)
+        camera = nite._stream_camera(stream)
+        ready = openni2.wait_for_any_stream([stream], timeout=5)
+        print(json.dumps({{"camera": [camera.width, camera.height, camera.mirrored],
+                           "ready": ready is not None}}), flush=True)
+    """)
+    assert found == {"camera": [320, 240, True], "ready": True}
