@@ -8,7 +8,17 @@ review pane and scrubbed (and the window resized) while the recording goes
 on.  Prints each GL view's paint rate and the latency from a frame's arrival
 (in the capture thread) to the paint that shows it, over the first half, and
 frames delivered vs recorded over the whole.  Targets: >= 30 fps per
-pane, latency <= 50 ms, 0 frames lost.  Needs an X server:
+pane, latency <= 50 ms, 0 frames lost.
+
+With ``--images`` (the default) the demo plays as a live sensor that also
+delivers a 640x480 depth image with a user map at 30 fps
+(:class:`tests.image_sources.SyntheticImageSource`, its images drawn
+beforehand, as a sensor's arrive ready-made), shown in the image view with
+the skeletons projected onto it; then the image view's own paint rate and
+its cost per image (numpy to QImage, and the paint) are printed too, and
+the take records its depth video beside it (FFV1, on its own thread), so
+the figures include the encoder's share of the two cores.
+``--no-images`` replays the take as before.  Needs an X server:
 
     xvfb-run -a -s "-screen 0 1280x800x24" .venv/bin/python benchmarks/bench_app.py [--minutes 1]
 """
@@ -47,6 +57,8 @@ def main() -> int:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--speed", type=float, default=1.0)
     parser.add_argument("--quiet-ui", action="store_true", help="no resizing or scrubbing")
+    parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=True,
+                        help="a live source with 640x480 depth images at 30 fps (default on)")
     args = parser.parse_args()
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
 
@@ -72,7 +84,13 @@ def main() -> int:
     controller = CaptureController(settings, output_dir=tmp)
     win = MainWindow(controller, settings)
     win.show()
-    controller.open_source(source_take)
+    if args.images:
+        from tests.image_sources import SyntheticImageSource
+
+        controller.play_source(SyntheticImageSource(motion, speed=args.speed, images=60),
+                               label="synthetic depth sensor")
+    else:
+        controller.open_source(source_take)
     source = controller.source
     if isinstance(source, ReplaySource):
         source.set_speed(args.speed)
@@ -99,6 +117,14 @@ def main() -> int:
             shown.add(latest[0].index)
 
     win.live_view.frameSwapped.connect(on_live_paint)
+    canvas = win.image_view.canvas
+    image_marks = {}  # (canvas paints, images prepared, seconds spent) at the live half's ends
+
+    def image_mark(name):
+        image_marks[name] = (time.perf_counter(), canvas.paints, canvas.prepare_s_total,
+                             canvas.paint_s_total, win.image_view.images_shown)
+
+    QtCore.QTimer.singleShot(3000, lambda: image_mark("start"))
     win.preview.raw_view.frameSwapped.connect(lambda: paints["raw"].append(time.perf_counter()))
     win.preview.reconstructed_view.frameSwapped.connect(
         lambda: paints["reconstructed"].append(time.perf_counter()))
@@ -113,6 +139,7 @@ def main() -> int:
         w, h = sizes[step["n"] % len(sizes)]
         win.resize(w, h)
         if half["t"] is None and time.perf_counter() > (deadline + start["t"]) / 2:
+            image_mark("end")
             half["t"] = time.perf_counter()
             win.open_for_review(DEMO_TAKE)
         if win.review.motion is not None:
@@ -140,6 +167,7 @@ def main() -> int:
     timer.start(100)
     app.exec()
     delivered_while_recording = controller.recording_frames
+    video_counts = controller.video_counts
     take_path = controller.take_path
     with open_take(take_path) as take:
         recorded = take.frames
@@ -168,9 +196,18 @@ def main() -> int:
     if lat.size:
         print(f"  arrival -> paint latency: mean {lat.mean():.1f} ms, p99 {np.percentile(lat, 99):.1f} ms, "
               f"max {lat.max():.1f} ms (target <= 50)")
+    if args.images and "start" in image_marks and "end" in image_marks:
+        (t0, p0, c0, s0, n0), (t1, p1, c1, s1, n1) = image_marks["start"], image_marks["end"]
+        shown = max(n1 - n0, 1)
+        print(f"  image view     paints {(p1 - p0) / (t1 - t0):6.1f} /s, {(n1 - n0) / (t1 - t0):.1f} new "
+              f"images/s shown of {source.fps_nominal:g} delivered, {source.images_dropped} dropped")
+        print(f"  image view cost per image: {1000 * (c1 - c0) / shown:.2f} ms to a QImage, "
+              f"{1000 * (s1 - s0) / max(p1 - p0, 1):.2f} ms per paint")
     print(f"  recorder: {recorded} frames in the take, {delivered_while_recording} counted while "
           f"recording, {controller.frames_dropped} dropped, {gaps} gaps in its timestamps "
           f"(target: 0 lost)")
+    for kind, written, dropped in video_counts:
+        print(f"  {kind} video beside the take: {written} frames written, {dropped} dropped")
     ok = gaps == 0 and controller.frames_dropped == 0 and (not lat.size or np.percentile(lat, 99) <= 50)
     return 0 if ok else 1
 
