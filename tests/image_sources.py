@@ -96,7 +96,8 @@ class SyntheticImageSource(ReplaySource):
 
     @property
     def meta(self) -> dict:
-        return {**super().meta, "sensor": "synthetic images"}
+        # A live source's meta describes the capture (the recorder makes it the take's own).
+        return {"sensor": "synthetic images"}
 
     @staticmethod
     def _draw(positions_m, states):
