@@ -37,21 +37,28 @@ frame on its own (``g=1``, ``slicecrc``: the archival settings).  Either way
 a kill keeps everything up to the last second; the writer also fsyncs once
 a second against a power loss.
 
-Costs (``benchmarks/bench_video.py``, 640×480 at 30 fps, one core of this
-2-core machine): colour ``veryfast`` about 4 ms a frame and 9 MB a minute
-on a noisy moving test pattern (camera noise dominates the rate); depth
-FFV1 about 15 ms a frame to encode, 20 ms to decode, and about 460 MB a
-minute on a synthetic dancer in a room with Kinect-like noise and
-quantisation (27 GB an hour: lossless 16-bit depth is for studios that
-need the depth itself; colour is the record to keep).  The NiTE user map
-is not stored: it is re-derived from the skeleton in review.
+Costs (``benchmarks/bench_video.py --seconds 60``, 640×480 at 30 fps, one
+core of this 2-core machine).  Colour, libx264 ``veryfast``: 3.6 ms of CPU
+a frame and 8.4 MB a minute (0.5 GB an hour) on FFmpeg's test pattern with
+camera noise; ``faster`` and ``fast`` cost 1.6 and 2.4 times the CPU for no
+smaller file, ``ultrafast`` doubles the size.  Depth, FFV1: 9.2 ms a frame
+to encode, 12 ms to decode (two threads), 240 MB a minute (14 GB an hour)
+on a synthetic dancer in a room with the Kinect's noise and its
+quantisation growing with distance: lossless 16-bit depth is what a studio
+that needs the depth itself keeps; for the record of the dance, colour is
+the video to keep.  Opening a video lists its frames: from a closed depth
+file's cues (8 ms), else from the packets (16 ms a minute of colour).  The
+NiTE user map is not stored: review projects the skeleton instead.
 
 For the app (engineer N)::
 
     from kinect.video import VideoRecorder, VideoReader, video_path, video_paths
 
     # recording: started right after the take's Recorder, stopped after it
-    video = VideoRecorder(source, take_path, "color")   # or "depth", or a WebcamSource and "webcam"
+    video = VideoRecorder(source, take_path, "color")   # or "depth"
+    # a reference camera (kinect.webcam), on the skeleton source's clock:
+    #   webcam = WebcamSource(list_webcams()[0].device, skeleton_source=source); webcam.start()
+    #   VideoRecorder(webcam, take_path, "webcam")
     video.start()            # never raises for I/O: a problem ends up in video.error
     ...                      # video.frames_written, video.dropped (queue full), video.skipped
     video.stop()             # writes what is queued, closes the file; video.finished is set
@@ -412,6 +419,8 @@ def _os_reason(exc: BaseException) -> str:
 
 # A jump forward of more frames than this seeks instead of decoding the frames between.
 _FORWARD_MAX = 8
+# How far before a Matroska file's end its cues may stop and still be the whole index.
+_INDEX_SLACK_S = 0.1
 
 
 class VideoReader:
@@ -439,7 +448,7 @@ class VideoReader:
             meta = self._read_meta()
             self.kind: str = meta.get("kind") or (DEPTH if self.path.suffix == ".mkv" else COLOR)
             self.camera: CameraModel | None = _camera(meta.get("camera"), self.path)
-            self._scan(meta.get("t0_s"))
+            self._scan(meta)
         except BaseException:
             self._container.close()
             raise
@@ -462,8 +471,48 @@ class VideoReader:
             raise KinectError(f"{META_TAG} tag of an unknown version", path=self.path)
         return meta
 
-    def _scan(self, t0_s) -> None:
-        """Every frame's pts and whether it is a keyframe, from the packets (no decoding)."""
+    def _scan(self, meta: dict) -> None:
+        """Every frame's pts and whether it is a keyframe: from the index of a depth video
+        this recorder closed, else from the packets (no decoding)."""
+        listed = self._indexed() if meta.get("kind") == DEPTH else None
+        pts, keys = listed or self._demuxed()
+        if not pts:
+            raise KinectError("has no frames", path=self.path)
+        order = np.argsort(np.asarray(pts, dtype=np.int64), kind="stable")
+        self._pts = np.asarray(pts, dtype=np.int64)[order]
+        self._keyframes = np.flatnonzero(np.asarray(keys, dtype=bool)[order])
+        if self._keyframes.size == 0 or self._keyframes[0] != 0:
+            self._keyframes = np.union1d([0], self._keyframes)
+        tick = self._stream.time_base
+        self.tick_s = float(tick)
+        steps_s = (self._pts - self._pts[0]).astype(np.float64) * float(tick)
+        t0_s = meta.get("t0_s")
+        start_s = float(t0_s) if t0_s is not None else float(self._pts[0] * tick)
+        self.times_s = start_s + steps_s
+        self.times_s.flags.writeable = False
+        self._index_of_pts = {int(p): i for i, p in enumerate(self._pts)}
+        self._container.seek(int(self._pts[0]), stream=self._stream, backward=True)
+
+    def _indexed(self) -> tuple[list, list] | None:
+        """The frames a closed Matroska file lists in its cues (every frame of a depth
+        video, each a keyframe), so opening does not read 240 MB a minute through.
+        A killed or cut file has no cues, or cues that do not reach its duration (a
+        killed file knows none): None, and the packets are listed instead."""
+        duration = self._container.duration  # microseconds, None until the file is closed
+        if duration is None:
+            return None
+        self._container.seek(0, stream=self._stream, backward=True)
+        entries = self._stream.index_entries
+        if len(entries) < 2:
+            return None
+        span_s = float((entries[len(entries) - 1].timestamp - entries[0].timestamp)
+                       * self._stream.time_base)
+        # The cues of a whole file reach its last frame: within three frame periods of the end.
+        if span_s < duration / 1e6 - _INDEX_SLACK_S:
+            return None
+        return [e.timestamp for e in entries], [e.is_keyframe for e in entries]
+
+    def _demuxed(self) -> tuple[list, list]:
         pts, keys = [], []
         corrupt = 0
         try:
@@ -482,21 +531,7 @@ class VideoReader:
         if corrupt:
             self.warnings.append(f"{self.path}: {corrupt} damaged frames left out (a file cut "
                                  "short ends in one)")
-        if not pts:
-            raise KinectError("has no frames", path=self.path)
-        order = np.argsort(np.asarray(pts, dtype=np.int64), kind="stable")
-        self._pts = np.asarray(pts, dtype=np.int64)[order]
-        self._keyframes = np.flatnonzero(np.asarray(keys, dtype=bool)[order])
-        if self._keyframes.size == 0 or self._keyframes[0] != 0:
-            self._keyframes = np.union1d([0], self._keyframes)
-        tick = self._stream.time_base
-        self.tick_s = float(tick)
-        steps_s = (self._pts - self._pts[0]).astype(np.float64) * float(tick)
-        start_s = float(t0_s) if t0_s is not None else float(self._pts[0] * tick)
-        self.times_s = start_s + steps_s
-        self.times_s.flags.writeable = False
-        self._index_of_pts = {int(p): i for i, p in enumerate(self._pts)}
-        self._container.seek(int(self._pts[0]), stream=self._stream, backward=True)
+        return pts, keys
 
     @property
     def frame_count(self) -> int:

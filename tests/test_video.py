@@ -123,6 +123,22 @@ def test_depth_is_lossless(tmp_path):
             np.testing.assert_array_equal(frame.pixels, scenes[i])
 
 
+def test_a_closed_depth_video_is_listed_from_its_cues_as_from_its_packets(tmp_path, monkeypatch):
+    times = device_times(200, gap_after=120)
+    recorder = record(tmp_path, DEPTH, times)
+    listed = []
+    demuxed = VideoReader._demuxed
+    monkeypatch.setattr(VideoReader, "_demuxed", lambda self: listed.append(1) or demuxed(self))
+    with VideoReader(recorder.path) as reader:
+        from_cues = reader.times_s.copy()
+        assert read_code(reader.frame_at(times[150]).pixels) == 150
+    assert listed == [], "a closed depth video needs no pass over its packets"
+    monkeypatch.setattr(VideoReader, "_indexed", lambda self: None)
+    with VideoReader(recorder.path) as reader:
+        np.testing.assert_array_equal(reader.times_s, from_cues)
+    assert listed == [1]
+
+
 def test_a_frame_not_after_the_previous_one_is_skipped_and_reported(tmp_path):
     times = [5.0, 5.0333, 5.0333, 5.02, 5.0666]
     recorder = record(tmp_path, COLOR, times)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 
+import av
 import numpy as np
 
 from kinect.errors import KinectError
@@ -71,20 +72,19 @@ def depth_scene(i: int, width: int = 640, height: int = 480, seed: int = 0) -> n
     return z.astype(np.uint16)
 
 
-def colour_scene(i: int, width: int = 640, height: int = 480, seed: int = 0) -> np.ndarray:
-    """Frame ``i`` of a synthetic colour camera (uint8 RGB): smooth moving shapes
-    on a gradient, with sensor noise of 3 levels (noise is what costs bits)."""
-    rng = np.random.default_rng(seed + i)
-    v, u = np.mgrid[0:height, 0:width].astype(np.float32)
-    base = np.stack([u / width * 200 + 30, v / height * 180 + 40,
-                     np.full_like(u, 120.0)], axis=-1)
-    cx, cy = width / 2 + width / 4 * np.sin(i / 30), height / 2 + height / 5 * np.cos(i / 23)
-    blob = ((u - cx) ** 2 + (v - cy) ** 2) < (height / 5) ** 2
-    base[blob] = (200, 60, 50)
-    stripe = (np.abs(u - (i * 7) % width) < width / 40)
-    base[stripe] = (240, 240, 240)
-    noisy = base + rng.normal(0, 3, base.shape)
-    return np.clip(noisy, 0, 255).astype(np.uint8)
+def colour_scenes(n: int, width: int = 640, height: int = 480, seed: int = 0) -> list[np.ndarray]:
+    """``n`` frames of a synthetic colour camera (uint8 RGB): FFmpeg's ``testsrc2``
+    pattern (moving shapes, text, gradients: detail as a room has) with sensor noise of
+    3 levels added (noise is what costs a camera's video most bits)."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    with av.open(f"testsrc2=size={width}x{height}:rate=30", format="lavfi") as pattern:
+        for frame in pattern.decode(video=0):
+            noisy = frame.to_ndarray(format="rgb24") + rng.normal(0, 3, (height, width, 3))
+            frames.append(np.clip(noisy, 0, 255).astype(np.uint8))
+            if len(frames) == n:
+                return frames
+    return frames
 
 
 def image(kind: str, index: int, time_s: float, pixels: np.ndarray) -> ImageFrame:
