@@ -276,7 +276,8 @@ class VideoRecorder:
         self._thread.start()
 
     def stop(self, timeout: float | None = 10.0) -> None:
-        """Unsubscribes, writes what is still queued and closes the video."""
+        """Unsubscribes, writes what is still queued and closes the video (removed
+        again, with a warning, if no image came)."""
         self.source.remove_image_consumer(self._consumer)
         self._stop.set()
         self._queue.close()
@@ -405,6 +406,12 @@ class VideoRecorder:
                 except OSError as exc:
                     self.error = self.error or KinectError(_os_reason(exc), path=self.path)
                 self._file = None
+                if self._written == 0:
+                    # A file without a frame would only look like a video beside the take.
+                    self.path.unlink(missing_ok=True)
+                    if self.error is None:
+                        self.warnings.append(f"{self.path}: no {self.kind} image arrived: "
+                                             "no video was written")
 
 
 def _os_reason(exc: BaseException) -> str:

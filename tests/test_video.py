@@ -340,6 +340,16 @@ def test_a_full_disk_ends_the_video_with_one_line_and_the_take_records_on(tmp_pa
             range(len(reader)))
 
 
+def test_a_video_without_a_single_image_leaves_no_file(tmp_path):
+    recorder = VideoRecorder(ImageFeed(), tmp_path / "t.ktake", DEPTH)
+    recorder.start()
+    assert recorder.path.exists()
+    recorder.stop()
+    assert recorder.error is None and not recorder.path.exists()
+    assert recorder.warnings == [f"{recorder.path}: no depth image arrived: no video was written"]
+    assert video_paths(tmp_path / "t.ktake") == {}
+
+
 def test_an_odd_sized_colour_image_is_an_error_not_a_crash(tmp_path):
     feed = ImageFeed(live=False)
     recorder = VideoRecorder(feed, tmp_path / "t.ktake", COLOR)
@@ -348,6 +358,7 @@ def test_an_odd_sized_colour_image_is_an_error_not_a_crash(tmp_path):
     wait_until(recorder.finished.is_set)
     assert "needs even sizes" in one_line(recorder.error, recorder.path)
     recorder.stop()
+    assert not recorder.path.exists()
 
 
 # -- untrusted files -------------------------------------------------------------------------
