@@ -231,6 +231,11 @@ def cmd_record(args) -> int:
         from kinect.nite import open_device_source
         source_path = "Kinect"
         source = open_device_source()
+    elif args.source.lower().endswith(".oni"):
+        from kinect.oni import OniSource
+        source_path = Path(args.source)
+        # OpenNI2's own recording: its depth (and colour) images; skeletons only with NiTE2.
+        source = OniSource(source_path, speed=args.speed, loop=args.seconds is not None)
     else:
         source_path = _resolve_source(args.source)
         motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
@@ -238,10 +243,17 @@ def cmd_record(args) -> int:
             raise CliError(f"{source_path}: the recording has no frames")
         # A finite take plays in a loop until the requested time has been recorded.
         source = ReplaySource(motion, speed=args.speed, loop=args.seconds is not None)
+    video_kind = _video_kind(args.video, source, source_path)
     recorder = Recorder(source, out, meta=meta, max_duration_s=args.seconds)
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
     recorder.start()
+    video = None
+    if video_kind is not None:
+        from kinect.video import VideoRecorder
+        # Started after the take's recorder: the take never waits for the video.
+        video = VideoRecorder(source, out, video_kind)
+        video.start()
     source.start()
     try:
         last_report = 0.0
@@ -259,7 +271,11 @@ def cmd_record(args) -> int:
         source.stop()
         # Nothing queued is given up: wait for the writer however long the disk takes.
         recorder.stop(timeout=None)
+        if video is not None:
+            video.stop(timeout=None)
         signal.signal(signal.SIGINT, previous)
+    if video is not None:
+        _finish_video(video, out)
     status = source.status
     print(f"recorded {recorder.frames_written} frames ({recorder.recorded_s:.2f} s) to {out}, "
           f"{recorder.dropped} dropped" + (" (stopped by Ctrl+C)" if interrupted.is_set() else ""),
@@ -274,6 +290,36 @@ def cmd_record(args) -> int:
     if status.state.name == "FAILED":
         raise CliError(f"{source_path}: {status.reason}")
     return EXIT_OK
+
+
+def _video_kind(choice: str, source, source_path) -> str | None:
+    """The image kind ``--video`` records: auto is colour where the source has it, else depth."""
+    kinds = source.image_kinds
+    if choice == "none" or (choice == "auto" and not kinds):
+        return None
+    if choice == "auto":
+        return "color" if "color" in kinds else kinds[0]
+    if choice not in kinds:
+        have = ", ".join(kinds) or "no images"
+        raise CliError(f"{source_path}: has no {choice} images ({have})")
+    return choice
+
+
+def _finish_video(video, take: Path) -> None:
+    """Say what the video holds; its checksum into the take's journal."""
+    from kinect.library import record_written
+
+    for warning in video.warnings:
+        _warn(warning)
+    if video.error is not None:
+        _warn(f"{video.error} (the take is complete without it)")
+    if video.path.is_file():
+        print(f"recorded {video.frames_written} {video.kind} images to {video.path}, "
+              f"{video.dropped} dropped", file=sys.stderr)
+        try:
+            record_written(take, video.path, "video")
+        except DancecapError as exc:
+            _warn(f"{exc} (the video's checksum is not recorded)")
 
 
 # -- convert and check ---------------------------------------------------------------------------
@@ -419,7 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("record", help="record a take headlessly from a source")
     p.add_argument("--source", required=True,
-                   help="'device' for the Kinect, a take or dataset file to replay, or 'demo'")
+                   help="'device' for the Kinect, a take, dataset or OpenNI2 .oni file to replay, "
+                        "or 'demo'")
     p.add_argument("--seconds", type=_positive, metavar="S", help="how long to record (default: the whole source)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="FACTOR|max",
                    help="replay speed factor, or 'max' for as fast as possible (default 1)")
@@ -431,6 +478,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--notes", help="anything else worth keeping with the take")
     p.add_argument("--place", help="where it is recorded, e.g. 'Studio 2, Zaragoza'")
     p.add_argument("--recorded-by", help="who records it (default: your user name)")
+    p.add_argument("--video", choices=("auto", "color", "depth", "none"), default="auto",
+                   help="the source's images recorded as a video beside the take (auto: colour "
+                        "where the source has it, else depth; a source without images records none)")
     add_input_options(p)
     p.set_defaults(run=cmd_record)
 

@@ -337,3 +337,36 @@ def test_module_runs_as_a_child_with_a_usage_line():
                             cwd=REPO, timeout=60)
     assert result.returncode == 2 and "usage: python -m kinect.oni" in result.stderr
 
+
+
+def test_dancecap_record_from_an_oni_keeps_its_depth_as_a_video_beside_the_take(
+        tmp_path, color_oni, depth_oni, capsys):
+    """The command line records an .oni as the app does: the take (empty skeletons
+    without NiTE2) and the recording's images as a video, checksummed in the journal."""
+    from app.cli import main
+    from kinect.library import journal
+    from kinect.take import open_take
+    from kinect.video import VideoReader, video_paths
+
+    path, _ = color_oni
+    out = tmp_path / "from_oni.ktake"
+    assert main(["record", "--source", str(path), "--speed", "max", "-o", str(out),
+                 "--video", "depth"]) == 0
+    with open_take(out) as take:
+        assert take.frames > 0
+    videos = video_paths(out)
+    assert set(videos) == {"depth"}
+    reader = VideoReader(videos["depth"])
+    try:
+        assert reader.camera is not None and len(reader.times_s) > 0
+    finally:
+        reader.close()
+    assert journal.read(out).files[videos["depth"].name].kind == "video"
+    # A kind the source does not have is one line, before anything is recorded.
+    depth_only = depth_oni[0]
+    capsys.readouterr()
+    assert main(["record", "--source", str(depth_only), "-o", str(tmp_path / "x.ktake"),
+                 "--video", "color", "--speed", "max"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(depth_only) in err and "has no color images" in err
+    assert not (tmp_path / "x.ktake").exists()
