@@ -17,10 +17,11 @@ import contextlib
 import errno
 import os
 import secrets
+import stat
 from pathlib import Path
 from typing import BinaryIO, Iterator
 
-from convert.errors import OutputExists
+from convert.errors import ConvertError, OutputExists
 
 _CREATE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0) | getattr(
     os, "O_CLOEXEC", 0)
@@ -87,3 +88,54 @@ def fsync_directory(folder: str | os.PathLike) -> None:
             raise
     finally:
         os.close(fd)
+
+
+# -- reading input files ---------------------------------------------------------------------
+
+def open_input(path: str | os.PathLike) -> BinaryIO:
+    """Open an input file to read, binary: a regular file only.
+
+    A FIFO, a device (``/dev/zero``), a folder or a socket is refused with a
+    one-line ConvertError naming the file, before it is read: it could
+    block for ever or never end.  The open itself cannot block (a FIFO is
+    opened non-blocking, then refused); a symbolic link is followed to
+    what it names, which must be a regular file.  The file returned is at
+    its start; its size when opened is ``os.fstat(f.fileno()).st_size``,
+    the bound on any read of it (:func:`read_input`).
+    """
+    path = os.fspath(path)
+    flags = os.O_RDONLY | getattr(os, "O_BINARY", 0) | getattr(os, "O_NONBLOCK", 0) | getattr(
+        os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags)
+    except IsADirectoryError:
+        raise ConvertError("is a folder, not a file", path=path) from None
+    except OSError as exc:
+        raise ConvertError(f"cannot open: {exc.strerror}", path=path) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                    else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket"
+                    if stat.S_ISSOCK(mode) else "not a regular file")
+            raise ConvertError(f"is {kind}, not a file; not read", path=path)
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_input(path: str | os.PathLike, *, max_bytes: int | None = None) -> bytes:
+    """The whole content of a regular input file (:func:`open_input`), read no further
+    than its size when opened, and refused (one line) beyond ``max_bytes``."""
+    with open_input(path) as f:
+        size = os.fstat(f.fileno()).st_size
+        if max_bytes is not None and size > max_bytes:
+            raise ConvertError(f"is {size} bytes, more than the {max_bytes} this reader takes",
+                               path=os.fspath(path))
+        try:
+            return f.read(size)
+        except OSError as exc:
+            raise ConvertError(f"cannot read: {exc.strerror}", path=os.fspath(path)) from None
