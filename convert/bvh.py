@@ -20,9 +20,18 @@ Accepted input: ``HIERARCHY``, one or more ``ROOT``s, ``JOINT``, ``End Site``,
 ``OFFSET``, ``CHANNELS`` (0 to 6 distinct channels, position channels on any
 joint), ``MOTION``, ``Frames:``, ``Frame Time:``; keywords in any letter case;
 LF, CRLF or CR line ends; tabs or spaces; braces on their own line or after a
-joint name; blank lines anywhere.  A joint name with spaces has them joined by
-underscores, as Blender's importer does, so that names stay single tokens.
-A joint may have at most one End Site (the array has one slot per joint).
+joint name; blank lines anywhere; a UTF-8 byte order mark.  A joint name with
+spaces has them joined by underscores, as Blender's importer does, so that
+names stay single tokens; a name is then checked by :func:`joint_name_problem`
+(printable, any script, no braces), the rule the writer applies too.  A joint
+may have at most one End Site (the array has one slot per joint).
+
+The file is untrusted: it is read only if it is a regular file, and no
+further than its size (:func:`convert.fileio.read_input`); numbers are plain
+ASCII decimals (no ``1_000``, no full-width digits, no inf or nan, nothing
+beyond float range); ``Frame Time`` lies in :data:`MIN_FRAME_TIME_S` to
+:data:`MAX_FRAME_TIME_S`; every walk over the hierarchy is iterative, so any
+depth is read, walked and written.
 
 Anything else raises :class:`~convert.errors.ConvertError` with the file and
 line: ``walk.bvh:12: OFFSET needs 3 numbers, got 2``.  A file cut off in its
@@ -55,7 +64,7 @@ from typing import Callable
 import numpy as np
 
 from convert.errors import ConvertError, OutputExists, located
-from convert.fileio import atomic_write
+from convert.fileio import atomic_write, read_input
 from convert.motion import TRACKED, Motion
 from convert.parallel import thread_imap
 from convert.rig import Rig, units_for_ratio
@@ -69,8 +78,23 @@ CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation"
 _CHANNEL_SLOT = {name.lower(): slot for slot, name in enumerate(CHANNEL_NAMES)}
 
 _LINE_END = re.compile(rb"\r\n|\r|\n")
-# A decimal number as BVH writers print it; no inf, nan, hex or digit separators.
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+_BOM = b"\xef\xbb\xbf"
+# A decimal number as BVH writers print it: ASCII digits only (Python's float()
+# also takes "1_000", full-width and other Unicode digits); no inf, nan, hex.
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
+_COUNT = re.compile(r"[0-9]+\Z")
+
+# The seconds per frame a file may state (10 kHz down to one frame in 10 s).
+MIN_FRAME_TIME_S = 1e-4
+MAX_FRAME_TIME_S = 10.0
+# Values no skeleton has, in metres once the file's unit is known: a
+# coordinate or bone this far out is a damaged file, not a dancer.
+MAX_COORDINATE_M = 20.0
+# A rotation channel beyond this has lost its precision (float64 spacing
+# 1e-7 degrees here) and cannot come from a solver or a sensor.
+MAX_ANGLE_DEG = 1e9
+# The longest joint name accepted (and so written).
+MAX_NAME_CHARS = 256
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,11 +162,7 @@ def read_bvh(path: str | os.PathLike, *, strict: bool = True, report: Report | N
     motion block and passes one line saying so to ``report`` (module
     docstring); by default such a file is refused.
     """
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise ConvertError(f"cannot read: {exc.strerror or exc}", path=path) from None
-    return _parse(data, os.fspath(path), strict, report)
+    return _parse(read_input(path), os.fspath(path), strict, report)
 
 
 def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None, *, strict: bool = True,
@@ -319,9 +339,9 @@ def skeleton_span(bvh: Bvh) -> float:
     # longest two chains below any one joint, joined there.
     below = end.copy()
     span = 0.0
+    children = _children(sk.parents)
     for j in range(sk.n_joints - 1, -1, -1):
-        chains = sorted([end[j], *(bone[c] + below[c] for c in np.flatnonzero(sk.parents == j))],
-                        reverse=True)
+        chains = sorted([end[j], *(bone[c] + below[c] for c in children[j])], reverse=True)
         below[j] = chains[0]
         span = max(span, chains[0] + (chains[1] if len(chains) > 1 else 0.0))
     return float(span)
@@ -387,7 +407,10 @@ def _decode(token: bytes) -> str:
 def _number(tokens: _Tokens, text: str, what: str) -> float:
     if not _NUMBER.match(text):
         raise tokens.error(f"{what}: {text!r} is not a number")
-    return float(text)
+    value = float(text)
+    if not np.isfinite(value):
+        raise tokens.error(f"{what}: {text!r} is out of range")
+    return value
 
 
 def _expect(tokens: _Tokens, keyword: str) -> None:
@@ -404,7 +427,32 @@ def _name_line(tokens: _Tokens, keyword: str) -> str:
         tokens.push("{")
     if not words:
         raise tokens.error(f"{keyword} without a name")
-    return "_".join(words)
+    name = "_".join(words)
+    problem = joint_name_problem(name)
+    if problem:
+        raise tokens.error(f"joint name {name!r} {problem}")
+    return name
+
+
+def joint_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a BVH joint name, or None when it can.
+
+    A name is one word of printable characters (any script: ``LHüfte`` is
+    fine, and is written as UTF-8), without braces, at most
+    :data:`MAX_NAME_CHARS` long.  Read and written by the same rule, so the
+    writer takes every name the reader accepted.
+    """
+    if not name:
+        return "is empty"
+    if len(name) > MAX_NAME_CHARS:
+        return f"is {len(name)} characters long, more than {MAX_NAME_CHARS}"
+    if any(c.isspace() for c in name):
+        return "has a space in it (a name is one word)"
+    if not name.isprintable():
+        return "has a control or other unprintable character in it"
+    if "{" in name or "}" in name:
+        return "has a brace in it"
+    return None
 
 
 class _Joint:
@@ -420,6 +468,8 @@ class _Joint:
 
 
 def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | None = None) -> Bvh:
+    if data.startswith(_BOM):
+        data = data[len(_BOM):]
     tokens = _Tokens(data, path)
     if re.fullmatch(rb"\s*", data):
         raise ConvertError("empty file", path=path, line=1)
@@ -534,7 +584,7 @@ def _offset(tokens: _Tokens) -> list[float]:
 def _channels(tokens: _Tokens, first_column: int) -> tuple[list[int], str]:
     """A CHANNELS line: the joint's 6-slot index map and its rotation order."""
     words = tokens.rest_of_line()
-    if not words or not words[0].isdigit():
+    if not words or not _COUNT.match(words[0]):
         raise tokens.error(f"CHANNELS needs a count, got {' '.join(words[:1])!r}")
     count = int(words[0])
     names = words[1:]
@@ -568,7 +618,7 @@ def _labelled_value(tokens: _Tokens, label: str) -> str:
 def _frames_line(tokens: _Tokens) -> int:
     tokens.push(tokens.next("'Frames:'"))
     value = _labelled_value(tokens, "frames:")
-    if not value.isdigit():
+    if not _COUNT.match(value):
         raise tokens.error(f"Frames: {value!r} is not a whole number")
     return int(value)
 
@@ -576,8 +626,9 @@ def _frames_line(tokens: _Tokens) -> int:
 def _frame_time_line(tokens: _Tokens) -> float:
     tokens.push(tokens.next("'Frame Time:'"))
     seconds = _number(tokens, _labelled_value(tokens, r"frame\s+time:"), "Frame Time")
-    if not seconds >= 0:
-        raise tokens.error(f"Frame Time must not be negative, got {seconds}")
+    if not MIN_FRAME_TIME_S <= seconds <= MAX_FRAME_TIME_S:
+        raise tokens.error(f"Frame Time {seconds:g} s is outside {MIN_FRAME_TIME_S:g} to "
+                           f"{MAX_FRAME_TIME_S:g} s per frame")
     return seconds
 
 
@@ -622,7 +673,7 @@ def _rows(block: bytes, frames: int, channels: int) -> np.ndarray | None:
 
 
 # What is left of a number cut anywhere: a sign, digits, a point, an exponent mark.
-_NUMBER_START = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d*)?(?:[eE][+-]?\d*)?\Z")
+_NUMBER_START = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]*)?(?:[eE][+-]?[0-9]*)?\Z")
 
 
 def _complete_frames(block: bytes, frames: int, channels: int, first_line: int,
@@ -677,6 +728,9 @@ def _motion_by_line(block: bytes, frames: int, channels: int, first_line: int,
         for column, word in enumerate(words):
             if not _NUMBER.match(word):
                 raise ConvertError(f"value {column}: {word!r} is not a number",
+                                   path=path, line=line, where=where)
+            if not np.isfinite(float(word)):
+                raise ConvertError(f"value {column}: {word!r} is out of range",
                                    path=path, line=line, where=where)
         rows.append([float(w) for w in words])
     if len(rows) < frames:
@@ -756,42 +810,59 @@ def _format_offset(offset: np.ndarray) -> str:
 
 
 def _hierarchy(rig: Rig) -> list[str]:
-    """The HIERARCHY lines of ``rig``; ConvertError unless the joints are depth-first."""
+    """The HIERARCHY lines of ``rig``; ConvertError unless the joints are depth-first.
+
+    Walked with an explicit stack, so a hierarchy of any depth is written."""
     rotations = " ".join(f"{axis}rotation" for axis in rig.rotation_order)
+    roots = np.flatnonzero(rig.parents < 0)
+    if roots.tolist() != [0]:
+        raise ConvertError(f"a rig needs joint 0 as its only root, got roots {roots.tolist()}")
+    for name in rig.names:
+        problem = joint_name_problem(name)
+        if problem:
+            raise ConvertError(f"joint name {name!r} cannot be written to BVH: it {problem}")
+    children = _children(rig.parents)
     lines = ["HIERARCHY"]
     order: list[int] = []
-
-    def emit(j: int, depth: int) -> None:
+    # (joint, depth, opening): a joint is visited twice, to open it and, after
+    # its children, to close it.
+    stack = [(0, 0, True)]
+    while stack:
+        j, depth, opening = stack.pop()
         tab = "\t" * depth
-        name = rig.names[j]
-        if not name or any(c.isspace() for c in name) or name in "{}":
-            raise ConvertError(f"joint name {name!r} cannot be written to BVH (it must be one word)")
+        if not opening:
+            if np.isfinite(rig.end_sites[j]).all():
+                lines.extend([f"{tab}\tEnd Site", f"{tab}\t{{",
+                              f"{tab}\t\tOFFSET {_format_offset(rig.end_sites[j])}", f"{tab}\t}}"])
+            lines.append(f"{tab}}}")
+            continue
         order.append(j)
-        if rig.parents[j] < 0:
+        name = rig.names[j]
+        if depth == 0:
             lines.extend([f"ROOT {name}", "{", f"\tOFFSET {_format_offset(rig.offsets[j])}",
                           f"\tCHANNELS 6 Xposition Yposition Zposition {rotations}"])
         else:
             lines.extend([f"{tab}JOINT {name}", f"{tab}{{",
                           f"{tab}\tOFFSET {_format_offset(rig.offsets[j])}",
                           f"{tab}\tCHANNELS 3 {rotations}"])
-        for child in rig.children(j):
-            emit(int(child), depth + 1)
-        if np.isfinite(rig.end_sites[j]).all():
-            lines.extend([f"{tab}\tEnd Site", f"{tab}\t{{",
-                          f"{tab}\t\tOFFSET {_format_offset(rig.end_sites[j])}", f"{tab}\t}}"])
-        lines.append(f"{tab}}}")
-
-    roots = np.flatnonzero(rig.parents < 0)
-    if roots.tolist() != [0]:
-        raise ConvertError(f"a rig needs joint 0 as its only root, got roots {roots.tolist()}")
-    emit(0, 0)
+        stack.append((j, depth, False))
+        stack.extend((c, depth + 1, True) for c in reversed(children[j]))
     if order != list(range(len(rig))):
         raise ConvertError("rig joints are not in depth-first order (the BVH channel order)")
     return lines
 
 
+def _children(parents: np.ndarray) -> list[list[int]]:
+    """Each joint's children in index order, from a parent table (-1 for a root)."""
+    children: list[list[int]] = [[] for _ in range(len(parents))]
+    for j, parent in enumerate(parents.tolist()):
+        if parent >= 0:
+            children[parent].append(j)
+    return children
+
+
 def _bvh_chunks(rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray, frame_time_s: float):
-    """The file as ASCII byte chunks: the header, then blocks of motion lines.
+    """The file as byte chunks: the header (UTF-8), then blocks of motion lines (ASCII).
 
     Everything is validated before the first chunk, so a caller writing the
     chunks never leaves half a file for bad input.
@@ -820,7 +891,7 @@ def _bvh_chunks(rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray, fram
     header = _hierarchy(rig)
     # '#' keeps trailing zeros: always 10 significant digits, so 1/30 s stays exact to 1e-10.
     header += ["MOTION", f"Frames: {frames}", f"Frame Time: {frame_time_s:#.10g}"]
-    yield ("\n".join(header) + "\n").encode("ascii")
+    yield ("\n".join(header) + "\n").encode("utf-8")
     # Blocks of whole motion lines, joined only as they are formatted.  numpy
     # releases the GIL in the array operations, so blocks format in parallel;
     # only a few run ahead of the writer, so the text of the whole file is
@@ -848,7 +919,7 @@ def format_bvh(rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray,
     tabs indent, lines end with LF.  Raises ConvertError for wrong shapes,
     non-finite values, names with spaces or a rig not in depth-first order.
     """
-    return b"".join(_bvh_chunks(rig, root_position, euler_deg, frame_time_s)).decode("ascii")
+    return b"".join(_bvh_chunks(rig, root_position, euler_deg, frame_time_s)).decode("utf-8")
 
 
 def write_bvh(path: str | os.PathLike, rig: Rig, root_position: np.ndarray, euler_deg: np.ndarray,

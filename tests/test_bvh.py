@@ -212,12 +212,14 @@ def test_position_channels_on_a_child_replace_its_offset():
 
 
 def test_no_frames_and_no_channels():
-    text = "HIERARCHY\nROOT r\n{\nOFFSET 1 2 3\nCHANNELS 0\n}\nMOTION\nFrames: 0\nFrame Time: 0\n"
+    text = "HIERARCHY\nROOT r\n{\nOFFSET 1 2 3\nCHANNELS 0\n}\nMOTION\nFrames: 0\nFrame Time: 0.1\n"
     bvh = parse_bvh(text)
-    assert bvh.motion.shape == (0, 0) and bvh.frame_time_s == 0.0
+    assert bvh.motion.shape == (0, 0) and bvh.frame_time_s == 0.1
     assert forward_kinematics(bvh)[0].shape == (0, 1, 3)
-    with pytest.raises(ConvertError, match="Frame Time must be positive"):
-        bvh_to_motion(bvh)
+    assert bvh_to_motion(bvh).n_frames == 0
+    # A pose without a clock is refused where it is read, not when it is used.
+    error = _error(text.replace("Frame Time: 0.1", "Frame Time: 0"))
+    assert error.line == 9 and "outside 0.0001 to 10 s" in error.message
 
 
 def _assert_same(a, b):
@@ -306,13 +308,13 @@ def test_motion_problems_name_the_line():
     assert "file ends after 1 of 2 frames" in error.message and error.line == len(lines) - 1
     assert "Frames:" in _error(GOOD.replace("Frames: 2", "Frames: two")).message
     assert "Frame Time" in _error(GOOD.replace("Frame Time: 0.033333", "Frame Time:")).message
-    assert "negative" in _error(GOOD.replace("Frame Time: 0.033333", "Frame Time: -1")).message
+    assert "outside" in _error(GOOD.replace("Frame Time: 0.033333", "Frame Time: -1")).message
 
 
 def test_empty_and_unreadable_files(tmp_path):
     assert _error("").message == "empty file"
     assert _error(" \r\n\t\n").line == 1
-    with pytest.raises(ConvertError, match="cannot read"):
+    with pytest.raises(ConvertError, match="cannot open"):
         read_bvh(tmp_path / "missing.bvh")
 
 
