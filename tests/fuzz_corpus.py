@@ -20,6 +20,7 @@ counts and the failing mutants saved).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import random
@@ -51,9 +52,14 @@ RULE = ("exit 0 or 2; on 2 exactly one stderr line that is not a 'dancecap: warn
         "no RuntimeWarning ever; under 10 s and 1 GB; exit 0 of convert only with BVH files that "
         "pass 'dancecap check OUT --against INPUT'")
 
+# dancecap's own centimetre BVH (made from the take by ``dancecap convert``): checkable against it
+OWN_BVH = "r_demo3s_dancer1.bvh"
+DEMO_TAKE = HOSTILE / "r_demo3s.ktake"
+
 # format -> (source files relative to DATA (or HOSTILE for the take), lines kept)
 SOURCES: dict[str, tuple[tuple[str, ...], int]] = {
-    "bvh": (("cmu-bvh-subject131/131_01.bvh", "cmu-bvh-salsa-scaled/60_10_scaled.bvh"), 120),
+    "bvh": (("cmu-bvh-subject131/131_01.bvh", "cmu-bvh-salsa-scaled/60_10_scaled.bvh",
+             "r_demo3s_dancer1.bvh"), 120),
     "utkinect": (("utkinect-action3d/joints_s01_e01.txt",), 200),
     "msrc12": (("msrc-12/P1_1_1_p06.csv",), 200),
     "msr_action3d": (("msr-action3d/a01_s01_e01_skeleton3D.txt",), 400),
@@ -86,7 +92,19 @@ class Mutant:
 # ------------------------------------------------------------------ the bases
 
 def source_path(rel: str) -> Path:
+    if rel == OWN_BVH:
+        return DEMO_TAKE
     return HOSTILE / rel if rel.endswith(".ktake") else DATA / rel
+
+
+@functools.lru_cache(maxsize=None)
+def _own_bvh() -> bytes:
+    with tempfile.TemporaryDirectory() as tmp:
+        r = run_cli("convert", [str(DEMO_TAKE), "-o", f"{tmp}/"], Path(tmp))
+        written = Path(tmp) / OWN_BVH
+        if r.returncode != 0 or not written.is_file():
+            raise RuntimeError(f"{DEMO_TAKE} does not convert: {r.stderr.strip()}")
+        return written.read_bytes()
 
 
 def available(fmt: str) -> bool:
@@ -95,7 +113,7 @@ def available(fmt: str) -> bool:
 
 def base_bytes(fmt: str, rel: str) -> bytes:
     """The source file cut to a few hundred lines (still a valid file)."""
-    data = source_path(rel).read_bytes()
+    data = _own_bvh() if rel == OWN_BVH else source_path(rel).read_bytes()
     keep = SOURCES[fmt][1]
     if fmt == "ktake":
         return data
@@ -167,7 +185,8 @@ def _text_mutation(rng: random.Random, fmt: str, data: bytes) -> tuple[bytes, st
         return data.replace(b"\n", b"\r\n"), "CRLF line endings"
     if kind == "long_line":
         i = rng.randrange(body, n)
-        long = lines[i].rstrip(b"\r\n") * rng.choice((200, 2000)) + b"\n"
+        line = lines[i].rstrip(b"\r\n") + b" "
+        long = line * max(2, rng.choice((100_000, 1_000_000)) // len(line)) + b"\n"
         return b"".join(lines[:i] + [long] + lines[i + 1:]), \
             f"line {i + 1} repeated to {len(long)} bytes on one line"
     if kind == "nul":
@@ -242,10 +261,16 @@ def _with_header(data: bytes, header: dict, data_offset: int) -> bytes:
     return head + bytes(data_offset - len(head)) + data[data_offset:]
 
 
-def _take_mutation(rng: random.Random, data: bytes) -> tuple[bytes, str]:
-    header, offset, dtype = _take_parts(data)
-    n = (len(data) - offset) // dtype.itemsize
-    kind = rng.choice(("truncate", "flip_header", "flip_record", "header_value", "header_value",
+def _take_mutation(rng: random.Random, data: bytes, base: bytes) -> tuple[bytes, str]:
+    """One mutation of ``data``, a take made from ``base`` (whose layout it is cut by)."""
+    header, offset, dtype = _take_parts(base)
+    if data != base:
+        try:
+            header = _take_parts(data)[0]
+        except (ValueError, KeyError, IndexError, TypeError, struct.error):
+            pass  # damaged by the mutation before: the base's header, this file's records
+    n = max(0, (len(data) - offset) // dtype.itemsize)
+    kind = "truncate" if n < 2 else rng.choice(("truncate", "flip_header", "flip_record", "header_value", "header_value",
                        "record_field", "record_field", "record_field", "delete_record",
                        "duplicate_record", "swap_records"))
     if kind == "truncate":
@@ -326,7 +351,7 @@ def mutants(fmt: str, count: int, seed: int = 13) -> list[Mutant]:
         data, what = bases[rel], []
         for _ in range(1 if rng.random() < 0.8 else 2):
             if fmt == "ktake":
-                data, step = _take_mutation(rng, data)
+                data, step = _take_mutation(rng, data, bases[rel])
             else:
                 data, step = _text_mutation(rng, fmt, data)
             what.append(step)
@@ -452,10 +477,8 @@ def judge(mutant: Mutant, work: Path, good_bvh: dict[str, Path]) -> Verdict:
                     f"convert: exit 0 but its {bvh.name} fails check (exit "
                     f"{checked.returncode}: {_error_lines(checked.stderr)[-1:]})")
     if mutant.fmt == "bvh":
-        # the mutant as the BVH measured, against the file it was made from
-        base = work / ("base_" + mutant.name)
-        base.write_bytes(base_bytes(mutant.fmt, mutant.source))
-        run("check", [str(path), "--against", str(base)], extra=[base.name])
+        # the mutant as the BVH measured, against the take (dancecap's own BVH was made from it)
+        run("check", [str(path), "--against", str(DEMO_TAKE)], extra=[DEMO_TAKE.name])
     else:
         good = good_bvh[mutant.source]
         run("check", [str(good), "--against", str(path)], extra=[good.name])
