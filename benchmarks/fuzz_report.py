@@ -43,14 +43,21 @@ def main() -> int:
     print(f"rule: {fuzz_corpus.RULE}\n")
     header = (f"{'format':<13} {'mutants':>7} {'runs':>5}  {'exit codes':<24} {'max s':>6} "
               f"{'max MB':>7} {'failing':>7}")
+    print(header)
     started = time.monotonic()
     for fmt in args.formats:
         if not fuzz_corpus.available(fmt):
             print(f"{fmt}: source missing, skipped")
             continue
         with tempfile.TemporaryDirectory(prefix=f"fuzz_{fmt}_") as tmp:
-            verdicts = fuzz_corpus.run_corpus(fmt, args.mutants, Path(tmp), seed=args.seed,
-                                              workers=args.workers)
+            try:
+                verdicts = fuzz_corpus.run_corpus(fmt, args.mutants, Path(tmp), seed=args.seed,
+                                                  workers=args.workers)
+            except RuntimeError as exc:  # the unmutated file itself fails: nothing to judge
+                print(f"{fmt}: {str(exc).splitlines()[0]} ... {str(exc).splitlines()[-1]}")
+                rows.append({"format": fmt, "mutants": 0, "runs": 0, "failing": 1,
+                             "failures": []})
+                continue
         runs = [r for v in verdicts for r in v.runs]
         codes = collections.Counter(("timeout" if r.timed_out else r.returncode) for r in runs)
         failing = [v for v in verdicts if v.failures]
@@ -68,7 +75,6 @@ def main() -> int:
         rows.append(row)
         summary[fmt] = row
         codes_text = " ".join(f"{k}:{n}" for k, n in row["exit_codes"].items())
-        print(header if len(rows) == 1 else "", end="\n" if len(rows) == 1 else "")
         print(f"{fmt:<13} {row['mutants']:>7} {row['runs']:>5}  {codes_text:<24} "
               f"{row['max_s']:>6.2f} {row['max_rss_mb']:>7.0f} {row['failing']:>7}", flush=True)
     print(f"\ntotal: {sum(r['mutants'] for r in rows)} mutants, {sum(r['runs'] for r in rows)} "

@@ -406,6 +406,7 @@ def run_cli(command: str, args: list[str], cwd: Path) -> Run:
             _, status, usage = os.wait4(proc.pid, 0)
         finally:
             timer.cancel()
+            timer.join()
         seconds = time.monotonic() - start
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
