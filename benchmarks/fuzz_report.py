@@ -36,11 +36,15 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2, help="CLI runs at a time (2)")
     parser.add_argument("--save", type=Path, default=Path("/tmp/dancecap_fuzz_failures"),
                         help="folder for the failing mutants (default %(default)s)")
+    parser.add_argument("--code", type=Path, default=fuzz_corpus.CODE,
+                        help="the dancecap to run (default this checkout; e.g. a folder from "
+                             "'git archive HEAD | tar -x -C DIR' to fuzz a commit)")
     parser.add_argument("--json", action="store_true", help="also print one JSON object")
     args = parser.parse_args()
+    fuzz_corpus.CODE = args.code.resolve()
 
     rows, summary = [], {}
-    print(f"rule: {fuzz_corpus.RULE}\n")
+    print(f"code: {fuzz_corpus.CODE}\nrule: {fuzz_corpus.RULE}\n")
     header = (f"{'format':<13} {'mutants':>7} {'runs':>5}  {'exit codes':<24} {'max s':>6} "
               f"{'max MB':>7} {'failing':>7}")
     print(header)

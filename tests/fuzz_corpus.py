@@ -44,6 +44,9 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
 HOSTILE = REPO.parent / "shared" / "repro-hostile"
 
+# the dancecap under test (``fuzz_report.py --code``: e.g. a ``git archive`` of a commit)
+CODE = Path(os.environ.get("DANCECAP_FUZZ_CODE", REPO))
+
 TIMEOUT_S = 10.0
 MEMORY_LIMIT_BYTES = 2**30
 
@@ -387,7 +390,7 @@ def _limit_memory() -> None:
 def run_cli(command: str, args: list[str], cwd: Path) -> Run:
     """``python -m app.cli COMMAND ARGS`` in a subprocess under the limits; its own rusage."""
     argv = [sys.executable, "-m", "app.cli", command, *args]
-    env = {**os.environ, "PYTHONPATH": str(REPO), "QT_QPA_PLATFORM": "offscreen",
+    env = {**os.environ, "PYTHONPATH": str(CODE), "QT_QPA_PLATFORM": "offscreen",
            "PYTHONWARNINGS": "default"}
     env.pop("PYTHONHASHSEED", None)
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
