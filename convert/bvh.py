@@ -43,7 +43,12 @@ and line, how many (a file cut inside its HIERARCHY is refused either way).
 Units: a BVH file does not say its length unit.  :func:`guess_bvh_units`
 infers it from the skeleton's span (one of :data:`BVH_UNITS`), so that a file
 in centimetres or CMU's units is not read as a giant; :func:`bvh_to_motion`
-takes the scale.
+takes the scale.  :func:`read_bvh` takes the unit (``units=``) or guesses it,
+keeps it in ``Bvh.units``, and refuses, at their line, values no skeleton has
+in it: a bone beyond :data:`MAX_BONE_M`, a position beyond
+:data:`MAX_POSITION_M`, a rotation beyond :data:`MAX_ANGLE_DEG`; and a
+``Frames:`` count more than the file's bytes can hold, before anything is
+allocated for it.
 
 Writing (:func:`format_bvh`, :func:`write_bvh`) takes a
 :class:`~convert.rig.Rig` and per-frame root positions and Euler angles, and
@@ -57,7 +62,7 @@ import io
 import os
 import re
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -87,9 +92,13 @@ _COUNT = re.compile(r"[0-9]+\Z")
 # The seconds per frame a file may state (10 kHz down to one frame in 10 s).
 MIN_FRAME_TIME_S = 1e-4
 MAX_FRAME_TIME_S = 10.0
-# Values no skeleton has, in metres once the file's unit is known: a
-# coordinate or bone this far out is a damaged file, not a dancer.
-MAX_COORDINATE_M = 20.0
+# Values no skeleton has, in metres once the file's unit is known: a bone
+# (a joint's OFFSET from its parent, an End Site) longer than MAX_BONE_M, or a
+# position (a root's OFFSET, a position channel) further than MAX_POSITION_M
+# from the origin (a stage, a field; a BVH origin need not be a sensor's) is a
+# damaged file, not a dancer.
+MAX_BONE_M = 20.0
+MAX_POSITION_M = 1000.0
 # A rotation channel beyond this has lost its precision (float64 spacing
 # 1e-7 degrees here) and cannot come from a solver or a sensor.
 MAX_ANGLE_DEG = 1e9
@@ -142,37 +151,51 @@ class Bvh:
 
     ``motion`` is (frames, channels) float64; ``frame_time_s`` is the file's
     ``Frame Time`` (seconds per frame); ``path`` is where it was read from, if
-    anywhere.
+    anywhere; ``units`` the length unit it was read in (given or guessed, see
+    :func:`read_bvh`), None for a Bvh not read from text.
     """
 
     skeleton: BvhSkeleton
     frame_time_s: float
     motion: np.ndarray
     path: str | None = None
+    units: BvhUnits | None = None
 
     @property
     def n_frames(self) -> int:
         return self.motion.shape[0]
 
 
-def read_bvh(path: str | os.PathLike, *, strict: bool = True, report: Report | None = None) -> Bvh:
+def read_bvh(path: str | os.PathLike, *, strict: bool = True, report: Report | None = None,
+             units: str | None = None) -> Bvh:
     """Read and parse the BVH file at ``path``.
 
     ``strict=False`` keeps the complete frames of a file cut off in its
     motion block and passes one line saying so to ``report`` (module
-    docstring); by default such a file is refused.
+    docstring); by default such a file is refused.  ``units`` (a key of
+    :data:`BVH_UNITS`) is the file's length unit; by default it is guessed
+    (:func:`guess_bvh_units`).  Either way the result's ``units`` holds it,
+    and bones and positions beyond :data:`MAX_BONE_M` and :data:`MAX_POSITION_M`
+    in it are refused at their line.
     """
-    return _parse(read_input(path), os.fspath(path), strict, report)
+    return _parse(read_input(path), os.fspath(path), strict, report, _known_units(units))
 
 
 def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None, *, strict: bool = True,
-              report: Report | None = None) -> Bvh:
+              report: Report | None = None, units: str | None = None) -> Bvh:
     """Parse BVH ``text``; ``path`` only names the source in errors and in the result.
 
-    ``strict`` and ``report`` as in :func:`read_bvh`.
+    ``strict``, ``report`` and ``units`` as in :func:`read_bvh`.
     """
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
-    return _parse(data, None if path is None else os.fspath(path), strict, report)
+    return _parse(data, None if path is None else os.fspath(path), strict, report,
+                  _known_units(units))
+
+
+def _known_units(units: str | None) -> str | None:
+    if units is not None and units not in BVH_UNITS:
+        raise ConvertError(f"unknown BVH units {units!r} (known: {', '.join(BVH_UNITS)})")
+    return units
 
 
 def forward_kinematics(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
@@ -467,7 +490,8 @@ class _Joint:
         self.has_children = False
 
 
-def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | None = None) -> Bvh:
+def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | None = None,
+           units: str | None = None) -> Bvh:
     if data.startswith(_BOM):
         data = data[len(_BOM):]
     tokens = _Tokens(data, path)
@@ -481,6 +505,9 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
     parents: list[int] = []
     offsets: list[list[float]] = []
     end_sites: dict[int, list[float]] = {}
+    # Where each OFFSET was read, to locate a value found absurd once the unit is known.
+    offset_lines: list[int] = []
+    end_lines: dict[int, int] = {}
     channel_index: list[list[int]] = []
     orders: list[str] = []
     open_joints: list[_Joint] = []
@@ -506,6 +533,7 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
             names.append(name)
             parents.append(-1 if top is None else top.index)
             offsets.append([0.0, 0.0, 0.0])
+            offset_lines.append(line)
             channel_index.append([-1] * 6)
             orders.append("")
         elif top is None:
@@ -518,6 +546,7 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
             if top.has_offset:
                 raise tokens.error(f"second OFFSET in joint {top.name!r}")
             offsets[top.index] = _offset(tokens)
+            offset_lines[top.index] = tokens.line
             top.has_offset = True
         elif word == "channels":
             if top.has_channels:
@@ -540,6 +569,7 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
             _expect(tokens, "{")
             _expect(tokens, "OFFSET")
             end_sites[top.index] = _offset(tokens)
+            end_lines[top.index] = tokens.line
             _expect(tokens, "}")
             top.has_children = True
         elif word == "}":
@@ -555,9 +585,15 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
         raise tokens.error("unexpected text after MOTION")
 
     frames = _frames_line(tokens)
+    # Forward kinematics makes (frames, joints, 3) arrays whether or not the
+    # joints have channels; a file must spend at least a byte on each.
+    if frames * len(names) > len(data):
+        raise tokens.error(f"Frames: {frames} of {len(names)} joints is more than a file of "
+                           f"{len(data)} bytes can hold")
     frame_time_s = _frame_time_line(tokens)
     motion_line = tokens.line + 1
-    motion = _motion(data[tokens.offset:], frames, n_channels, motion_line, path, strict, report)
+    block = data[tokens.offset:]
+    motion = _motion(block, frames, n_channels, motion_line, path, strict, report)
 
     end_array = np.full((len(names), 3), np.nan)
     for j, offset in end_sites.items():
@@ -565,7 +601,80 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
     skeleton = BvhSkeleton(tuple(names), np.asarray(parents, dtype=np.int64),
                            np.asarray(offsets, dtype=np.float64).reshape(-1, 3), end_array,
                            np.asarray(channel_index, dtype=np.int64).reshape(-1, 6), tuple(orders))
-    return Bvh(skeleton, frame_time_s, motion, path)
+    bvh = Bvh(skeleton, frame_time_s, motion, path)
+    if units is None:
+        # A file's absurd values make an absurd span (inf at worst): the check
+        # below refuses them, so their overflow here says nothing new.
+        with np.errstate(over="ignore", invalid="ignore"):
+            found = guess_bvh_units(bvh)
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):
+            found = BvhUnits(units, BVH_UNITS[units], skeleton_span(bvh))
+    _check_values(bvh, found, offset_lines, end_lines, block, motion_line)
+    return replace(bvh, units=found)
+
+
+def _check_values(bvh: Bvh, units: BvhUnits, offset_lines: list[int], end_lines: dict[int, int],
+                  block: bytes, first_line: int) -> None:
+    """ConvertError at the first OFFSET or channel value no skeleton has, in ``units``.
+
+    Bones within :data:`MAX_BONE_M` and positions within :data:`MAX_POSITION_M`
+    once scaled to metres; rotations within :data:`MAX_ANGLE_DEG`.  One
+    comparison per array; located only on failure.
+    """
+    sk = bvh.skeleton
+    path = bvh.path
+    read_as = f"read as {BVH_UNIT_NAMES.get(units.name, units.name)}"
+    root = sk.parents < 0
+    # Position channels replace a joint's OFFSET (forward_kinematics): such an OFFSET is unused.
+    used = ~np.any(sk.channel_index[:, :3] >= 0, axis=1)
+    offsets_m = np.where(used[:, None], np.abs(sk.offsets) * units.metres_per_unit, 0.0)
+    for values_m, limit_m, lines, what in (
+            (np.where(root[:, None], 0.0, offsets_m), MAX_BONE_M, offset_lines, "OFFSET"),
+            (np.where(root[:, None], offsets_m, 0.0), MAX_POSITION_M, offset_lines, "OFFSET"),
+            (np.abs(np.nan_to_num(sk.end_sites)) * units.metres_per_unit, MAX_BONE_M, end_lines,
+             "End Site OFFSET")):
+        far = np.flatnonzero(np.any(values_m > limit_m, axis=1))
+        if far.size:
+            j = int(far[0])
+            kind = "a position" if limit_m == MAX_POSITION_M else "a bone"
+            raise ConvertError(f"{what} of joint {sk.names[j]!r}: {values_m[j].max():.3g} m {read_as}, "
+                               f"beyond the {limit_m:g} m of {kind} in any skeleton", path=path,
+                               line=lines[j])
+    if not bvh.n_frames:
+        return
+    has = sk.channel_index >= 0
+    for slots, bound, unit in ((slice(0, 3), MAX_POSITION_M / units.metres_per_unit, "length"),
+                               (slice(3, 6), MAX_ANGLE_DEG, "angle")):
+        columns = np.sort(sk.channel_index[:, slots][has[:, slots]])
+        if not columns.size:
+            continue
+        values = bvh.motion[:, columns]
+        if np.abs(values).max() <= bound:
+            continue
+        frame, k = (int(i) for i in np.argwhere(np.abs(values) > bound)[0])
+        column = int(columns[k])
+        joint, slot = (int(i) for i in np.argwhere(sk.channel_index == column)[0])
+        value = float(values[frame, k])
+        if unit == "length":
+            why = (f"{abs(value) * units.metres_per_unit:.3g} m {read_as}, beyond the "
+                   f"{MAX_POSITION_M:g} m any dancer is from the origin")
+        else:
+            why = f"beyond the {MAX_ANGLE_DEG:g} degrees any rotation channel holds"
+        raise ConvertError(f"value {column} (joint {sk.names[joint]!r} {CHANNEL_NAMES[slot]}): "
+                           f"{value:g} is {why}", path=path,
+                           line=_frame_line(block, first_line, frame), where=f"frame {frame}")
+
+
+def _frame_line(block: bytes, first_line: int, frame: int) -> int:
+    """The line of the motion block holding frame ``frame`` (0-based; blank lines skipped)."""
+    seen = -1
+    for line, text in enumerate(_LINE_END.split(block), start=first_line):
+        if text.strip():
+            seen += 1
+            if seen == frame:
+                return line
+    return first_line
 
 
 def _require_header(tokens: _Tokens, joint: _Joint, before: str) -> None:

@@ -186,3 +186,71 @@ def test_counts_are_ascii_digits(cmu_text, header):
         parse_bvh(re.sub(r"Frames: \d+", header, cmu_text), "n.bvh")
     with pytest.raises(ConvertError, match="needs a count"):
         parse_bvh(cmu_text.replace("CHANNELS 3", "CHANNELS " + header.split()[1], 1), "n.bvh")
+
+
+# --- R21: values no skeleton has, judged in the file's unit ------------------------------------
+
+def _motion_first_line(text: str) -> int:
+    """1-based line of frame 0."""
+    return text.split("\n").index("MOTION") + 4
+
+
+@pytest.mark.parametrize("value", ["1e20", "1e38", "-4e5"])
+def test_absurd_offsets_are_located_errors(cmu_text, value):
+    lines = cmu_text.split("\n")
+    knee = next(i for i, t in enumerate(lines) if "OFFSET 2.49329" in t)
+    lines[knee] = f"\t\t\t\tOFFSET {value} -6.85026 0.00000"
+    with pytest.raises(ConvertError) as info:
+        parse_bvh("\n".join(lines), "big.bvh")
+    assert info.value.line == knee + 1 and "beyond the 20 m of a bone" in info.value.message
+    assert "LeftKnee" in info.value.message
+
+
+@pytest.mark.parametrize("column, value, message", [
+    (0, "1e20", "beyond the 1000 m any dancer is from the origin"),
+    (2, "-1e38", "beyond the 1000 m any dancer is from the origin"),
+    (7, "1e38", "degrees any rotation channel holds"),
+])
+def test_absurd_channel_values_are_located_errors(cmu_text, column, value, message):
+    lines = cmu_text.split("\n")
+    frame = 5
+    index = _motion_first_line(cmu_text) - 1 + frame
+    words = lines[index].split()
+    words[column] = value
+    lines[index] = " ".join(words)
+    with pytest.raises(ConvertError) as info:
+        parse_bvh("\n".join(lines), "big.bvh")
+    error = info.value
+    assert error.line == index + 1 and error.where == f"frame {frame}", str(error)
+    assert message in error.message and f"value {column} " in error.message
+
+
+def test_units_are_guessed_or_given_and_bound_the_values(tmp_path, cmu_text):
+    guessed = read_bvh(CMU_131).units
+    assert guessed.name == "cmu" and guessed.span > 0
+    assert read_bvh(CMU_131, units="cm").units.metres_per_unit == 0.01
+    with pytest.raises(ConvertError, match="unknown BVH units 'furlong'"):
+        read_bvh(CMU_131, units="furlong")
+    # A 25-unit bone is a giant in metres and an ordinary thigh in centimetres.
+    path = tmp_path / "thigh.bvh"
+    path.write_text(cmu_text.replace("OFFSET 2.49329 -6.85026 0.00000", "OFFSET 0 -25 0", 1))
+    assert "beyond the 20 m of a bone" in _refused(path, "m read as metres", units="m").message
+    assert read_bvh(path, units="cm").units.name == "cm"
+
+
+# --- counts against what the file can hold -----------------------------------------------------
+
+@pytest.mark.parametrize("frames", [10**6, 10**15, 10**30])
+def test_frame_counts_beyond_the_file_are_refused_before_allocating(cmu_text, frames):
+    text = re.sub(r"Frames: \d+", f"Frames: {frames}", cmu_text)
+    with pytest.raises(ConvertError) as info:
+        parse_bvh(text, "many.bvh")
+    assert "more than a file of" in info.value.message
+    assert info.value.line == text.split("\n").index(f"Frames: {frames}") + 1
+
+
+def test_frame_count_of_a_file_without_channels_is_bounded():
+    text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 0\n}\nMOTION\nFrames: N\nFrame Time: 0.1\n"
+    assert parse_bvh(text.replace("Frames: N", "Frames: 3")).n_frames == 3
+    with pytest.raises(ConvertError, match="more than a file of"):
+        parse_bvh(text.replace("Frames: N", f"Frames: {10**12}"))
