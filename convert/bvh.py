@@ -502,6 +502,7 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
         raise tokens.error(f"not a BVH file: expected 'HIERARCHY', got {first!r}")
 
     names: list[str] = []
+    seen_names: set[str] = set()   # a list lookup would make a file of many joints quadratic
     parents: list[int] = []
     offsets: list[list[float]] = []
     end_sites: dict[int, list[float]] = {}
@@ -525,12 +526,13 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
                 _require_header(tokens, top, token)
                 top.has_children = True
             name = _name_line(tokens, token)
-            if name in names:
+            if name in seen_names:
                 raise tokens.error(f"joint name {name!r} is used twice")
             line = tokens.line
             _expect(tokens, "{")
             open_joints.append(_Joint(len(names), name, line))
             names.append(name)
+            seen_names.add(name)
             parents.append(-1 if top is None else top.index)
             offsets.append([0.0, 0.0, 0.0])
             offset_lines.append(line)
