@@ -24,6 +24,7 @@ is the take's own and wins.
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 from pathlib import Path
@@ -34,6 +35,19 @@ from kinect.errors import KinectError
 from kinect.library.catalogue import record_written
 from kinect.source import FrameSource
 from kinect.take import TakeWriter
+
+
+# The fastest rate a queue is sized for: a file's stated rate is untrusted
+# (a BVH's "Frame Time: 1e-9" would size a queue of 60 billion frames), and
+# no sensor dancecap records from comes near it.
+MAX_QUEUE_FPS = 240.0
+
+
+def queue_frames(fps_nominal: float, queue_s: float) -> int:
+    """How many frames ``queue_s`` seconds of a source are, at no more than
+    :data:`MAX_QUEUE_FPS` (and at 30 fps for a rate that is not a number)."""
+    fps = fps_nominal if math.isfinite(fps_nominal) and fps_nominal > 0 else 30.0
+    return max(1, int(min(fps, MAX_QUEUE_FPS) * queue_s))
 
 
 class Recorder:
@@ -53,7 +67,7 @@ class Recorder:
         self.path = Path(path)
         self.meta = {k: v for k, v in (meta or {}).items() if k != "start_time"}
         self.max_duration_s = max_duration_s
-        self._queue = FrameQueue(max(1, int(source.fps_nominal * queue_s)))
+        self._queue = FrameQueue(queue_frames(source.fps_nominal, queue_s))
         self._writer: TakeWriter | None = None
         self._first_time_s: float | None = None
         self._last_time_s: float | None = None
@@ -65,7 +79,8 @@ class Recorder:
 
     def start(self) -> None:
         """Checks the path, subscribes to the source and starts the writing thread."""
-        if self.path.exists():
+        # lexists: a dangling symbolic link is a name already taken, too.
+        if os.path.lexists(self.path):
             raise KinectError("already exists; choose another name (takes are never overwritten)",
                               path=self.path)
         if not self.path.parent.is_dir():
@@ -94,7 +109,9 @@ class Recorder:
     @property
     def recorded_s(self) -> float:
         """Recorded time span so far, from the first frame's timestamp to the last's."""
-        if self._first_time_s is None:
+        # Nothing is written until the first frame is: a writer that failed to
+        # open (a full disk, a bad path) leaves the first time without a last.
+        if self._first_time_s is None or self._last_time_s is None:
             return 0.0
         return self._last_time_s - self._first_time_s
 
