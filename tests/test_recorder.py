@@ -158,3 +158,34 @@ def test_a_take_recorded_across_the_demo_loop_point_marks_the_seam_as_a_gap(tmp_
         steps = np.diff(take.motion.times_s)
     gaps = steps[steps > 0.5]
     assert len(gaps) == 1 and gaps[0] == pytest.approx(demo.frame_time_s + LOOP_GAP_S)
+
+
+def test_a_writer_that_fails_at_the_first_frame_is_an_error_not_a_type_error(tmp_path, monkeypatch):
+    def full_disk(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(tmp_path / "full.ktake"))
+
+    monkeypatch.setattr(recorder_module, "TakeWriter", full_disk)
+    source = ReplaySource(make_motion(30), speed=None)
+    recorder = Recorder(source, tmp_path / "full.ktake")
+    recorder.start()
+    source.start()
+    assert recorder.finished.wait(20.0)
+    source.stop()
+    recorder.stop()
+    assert isinstance(recorder.error, OSError)
+    assert recorder.recorded_s == 0.0 and recorder.frames_written == 0
+
+
+def test_a_dangling_symlink_is_a_taken_name(tmp_path):
+    from kinect.errors import KinectError
+    out = tmp_path / "x.ktake"
+    out.symlink_to(tmp_path / "nowhere.ktake")
+    with pytest.raises(KinectError, match="already exists"):
+        Recorder(ReplaySource(make_motion(30), speed=None), out).start()
+
+
+@pytest.mark.parametrize("fps", [1e9, float("nan"), 0.0, 30.0])
+def test_the_queue_is_never_sized_from_an_absurd_rate(fps):
+    from kinect.recorder import MAX_QUEUE_FPS, queue_frames
+    assert 1 <= queue_frames(fps, 60.0) <= MAX_QUEUE_FPS * 60
+    assert queue_frames(30.0, 60.0) == 1800
