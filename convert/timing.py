@@ -69,6 +69,17 @@ MAX_GAP_S = 0.5
 """The longest gap (seconds) filled by interpolation; longer ones are held and reported.
 Cleanup's gap filling (:mod:`convert.cleanup.smooth`) uses the same limit."""
 
+MIN_FRAME_TIME_S = 1e-4
+MAX_FRAME_TIME_S = 10.0
+"""The nominal frame times a recording may state (10 kHz down to one frame in 10 s);
+anything else is a damaged or hostile file, never a grid to allocate."""
+
+MAX_CLOCK_JUMP_S = 3600.0
+# How much longer than its frames at its nominal rate a recording's times may
+# span (dropped frames, a slower real rate) before the excess must be gaps,
+# and how long those gaps may add up to: a clock thrown ahead never sizes a grid.
+_MAX_STRETCH = 10.0
+
 
 @dataclass(frozen=True, eq=False)
 class FillReport:
@@ -198,6 +209,7 @@ def resample_body(motion: Motion, body: int, *, fps: float = 30.0,
                            path=motion.meta.get("source"))
     observed = observed_joints(motion, body)
     _require_usable(motion, body, observed)
+    check_clock(motion)
 
     js = motion.joint_set
     n_joints = len(js)
@@ -312,6 +324,35 @@ def _resample_orientations(motion: Motion, body: int, sample_times: np.ndarray,
         step = (q_left.inv() * q_right).as_rotvec()
         out[:, j] = (q_left * Rotation.from_rotvec(weight[:, None] * step)).as_quat()
     return out
+
+
+def check_clock(motion: Motion) -> None:
+    """Raise a located ConvertError unless ``motion``'s clock can size a grid.
+
+    The nominal frame time must lie in [MIN_FRAME_TIME_S, MAX_FRAME_TIME_S];
+    the times must be finite (Motion itself refuses times that go back);
+    and they may span no more than ``_MAX_STRETCH`` times the frames at
+    their nominal rate plus ``MAX_CLOCK_JUMP_S`` (an hour of gaps).  Whatever a reader let through,
+    nothing is allocated from a clock the frames cannot justify.
+    """
+    source = motion.meta.get("source")
+    frame_time_s = motion.frame_time_s
+    if not MIN_FRAME_TIME_S <= frame_time_s <= MAX_FRAME_TIME_S:
+        raise ConvertError(f"nominal frame time {frame_time_s:.6g} s ({motion.fps_nominal:.6g} fps) is "
+                           f"outside {MIN_FRAME_TIME_S:g} to {MAX_FRAME_TIME_S:g} s", path=source)
+    times_s = motion.times_s
+    bad = np.flatnonzero(~np.isfinite(times_s))
+    if bad.size:
+        raise ConvertError(f"time is {times_s[bad[0]]} ({bad.size} such frames)", path=source,
+                           where=f"frame {bad[0]}")
+    span_s = float(times_s[-1] - times_s[0])
+    justified_s = _MAX_STRETCH * motion.n_frames * frame_time_s + MAX_CLOCK_JUMP_S
+    if span_s > justified_s:
+        k = int(np.argmax(np.diff(times_s))) + 1
+        raise ConvertError(f"the times span {span_s:.6g} s, more than {motion.n_frames} frames at "
+                           f"{motion.fps_nominal:g} fps can justify; the largest jump is "
+                           f"{times_s[k] - times_s[k - 1]:.6g} s, into this frame", path=source,
+                           where=f"frame {k}")
 
 
 def _require_usable(motion: Motion, body: int, observed: np.ndarray) -> None:

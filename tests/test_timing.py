@@ -345,3 +345,42 @@ def test_positions_are_stored_components_first():
     sampled = resample_body(linear_motion(), 0)
     stored = np.moveaxis(sampled.positions_m, 0, -1)
     assert stored.shape == (len(KINECT_V1), 3, 60) and stored.flags.c_contiguous
+
+
+# -- a clock the frames cannot justify (issue 13, R02) ----------------------------------------
+
+def _with_times(motion: Motion, times_s, fps_nominal: float | None = None) -> Motion:
+    import dataclasses
+    return dataclasses.replace(motion, times_s=np.asarray(times_s, dtype=np.float64),
+                               fps_nominal=fps_nominal or motion.fps_nominal)
+
+
+@pytest.mark.parametrize("fps_nominal", [1e-300, 1 / 3600, 1e9])
+def test_resample_refuses_a_nominal_rate_out_of_bounds_before_sizing_a_grid(fps_nominal):
+    motion = _with_times(linear_motion(), np.arange(60) / fps_nominal, fps_nominal)
+    with pytest.raises(ConvertError, match="nominal frame time"):
+        resample_body(motion, 0)
+
+
+def test_resample_refuses_a_time_thrown_a_billion_frames_ahead_naming_the_frame():
+    motion = linear_motion()
+    times = motion.times_s.copy()
+    times[-1] += 1e9 / FPS
+    with pytest.raises(ConvertError, match="frame 59: the times span"):
+        resample_body(_with_times(motion, times), 0)
+
+
+def test_resample_refuses_a_time_that_is_not_a_number():
+    motion = linear_motion()
+    times = motion.times_s.copy()
+    times[10] = np.nan
+    with pytest.raises(ConvertError, match="frame 10: time is nan"):
+        resample_body(_with_times(motion, times), 0)
+
+
+def test_resample_keeps_a_real_gap_of_a_minute():
+    motion = linear_motion()
+    times = motion.times_s.copy()
+    times[30:] += 60.0
+    sampled = resample_body(_with_times(motion, times), 0)
+    assert sampled.n_frames == round((times[-1] - times[0] + 1 / FPS) * FPS)
