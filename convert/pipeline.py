@@ -27,13 +27,14 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Callable, Generator
+from typing import Callable, Generator, Iterable
 
 import numpy as np
 
 from convert.bvh import write_bvh
 from convert.cleanup import CleanupReport, clean_bodies, clean_body
 from convert.errors import ConvertError, OutputExists
+from convert.fileio import SetInProgress
 from convert.motion import Motion
 from convert.names import BVH_SUFFIX, bvh_paths
 from convert.paper import solve_paper
@@ -41,7 +42,7 @@ from convert.profiles import PROFILES, build_rig
 from convert.rig import UNITS_PER_M, Rig, camera_to_bvh, check_units
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.solve import solve_exact
-from convert.timing import MAX_GAP_S, FillReport, dancers, resample_body
+from convert.timing import MAX_GAP_S, FillReport, check_clock, dancers, resample_body
 
 # The choices of a conversion, for the CLI and the app to offer.
 METHODS = ("exact", "paper")
@@ -113,6 +114,8 @@ def convert_body(motion: Motion, body: int, *, method: str = "exact", profile: s
     check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order,
                   clean=clean)
     rotation_order = check_rotation_order(rotation_order)
+    # Before cleanup, which sizes its own arrays from the same clock.
+    check_clock(motion)
     clock = _Clock(timings)
     cleanup = None
     source, slot = motion, body
@@ -178,7 +181,8 @@ def output_paths(out: str | os.PathLike, name: str, n_dancers: int) -> list[Path
 def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                   method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
                   fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = MAX_GAP_S,
-                  clean: bool = CLEAN_DEFAULT, overwrite: bool = False
+                  clean: bool = CLEAN_DEFAULT, overwrite: bool = False,
+                  inputs: Iterable[str | os.PathLike] = ()
                   ) -> Generator[tuple[float, str], None, list[Converted]]:
     """Convert every dancer of ``motion`` to a BVH file, one step at a time.
 
@@ -193,10 +197,13 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
     ``name`` is the file stem when ``out`` is a folder (default: the source
     file's stem, else ``take``).  Existing files are not replaced unless
     ``overwrite``: every path is checked before anything is written, and
-    OutputExists names the first that exists.
+    OutputExists names the first that exists.  ``inputs`` (the command's
+    input files) are never written, ``overwrite`` or not: a path that is one
+    of them is a ConvertError before anything is written.
     """
     check_options(method=method, profile=profile, units=units, fps=fps, rotation_order=rotation_order,
                   clean=clean)
+    check_clock(motion)
     bodies = dancers(motion)
     if not bodies:
         raise ConvertError("no usable skeleton: no dancer was tracked in any frame",
@@ -205,9 +212,11 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
         source = motion.meta.get("source")
         name = Path(source).stem if source else "take"
     paths = output_paths(out, name, len(bodies))
+    _refuse_inputs(paths, inputs)
+    in_progress = SetInProgress(paths)
     if not overwrite:
         for path in paths:
-            if path.exists():
+            if path.exists() and not in_progress.is_leftover(path):
                 raise OutputExists("already exists", path=path)
     results = []
     steps = 2 * len(bodies) + clean
@@ -216,6 +225,8 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
         yield 0.0, "cleaning up the motion"
         # All dancers at once, so that they are levelled to one floor.
         cleaned = clean_bodies(motion, bodies, max_gap_s=max_gap_s)
+    # A run killed between dancers leaves its set on record: its files are
+    # replaced by this one without --force (convert.fileio.SetInProgress).
     for k, (body, path) in enumerate(zip(bodies, paths)):
         yield (2 * k + clean) / steps, f"solving dancer {k + 1} of {len(bodies)}"
         options = dict(method=method, profile=profile, units=units, fps=fps,
@@ -228,17 +239,31 @@ def convert_steps(motion: Motion, out: str | os.PathLike, *, name: str | None = 
             converted = replace(convert_body(one, 0, clean=False, **options), body=body,
                                 cleanup=report)
         yield (2 * k + 1 + clean) / steps, f"writing {path.name}"
+        in_progress.writing(path)
         write_bvh(path, converted.rig, converted.root_position, converted.euler_deg,
-                  converted.frame_time_s, overwrite=overwrite)
+                  converted.frame_time_s, overwrite=overwrite or in_progress.is_leftover(path))
         results.append(replace(converted, path=path))
+    in_progress.done()
     yield 1.0, "done"
     return results
+
+
+def _refuse_inputs(paths: list[Path], inputs: Iterable[str | os.PathLike]) -> None:
+    """ConvertError if an output path is (or links to) one of the inputs."""
+    for path in paths:
+        if not os.path.exists(path):
+            continue
+        for source in inputs:
+            if os.path.exists(source) and os.path.samefile(path, source):
+                raise ConvertError(f"is an input of this conversion ({os.fspath(source)}); "
+                                   "never written over, choose another -o", path=path)
 
 
 def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | None = None,
                          method: str = "exact", profile: str = "motionbuilder", units: str = "cm",
                          fps: float = 30.0, rotation_order: str = "ZXY", max_gap_s: float = MAX_GAP_S,
                          clean: bool = CLEAN_DEFAULT, overwrite: bool = False,
+                         inputs: Iterable[str | os.PathLike] = (),
                          progress: Progress | None = None,
                          cancel: threading.Event | None = None) -> list[Converted]:
     """:func:`convert_steps` run to the end; returns the dancers with their paths.
@@ -249,7 +274,7 @@ def convert_to_bvh_files(motion: Motion, out: str | os.PathLike, *, name: str | 
     """
     steps = convert_steps(motion, out, name=name, method=method, profile=profile, units=units,
                           fps=fps, rotation_order=rotation_order, max_gap_s=max_gap_s,
-                          clean=clean, overwrite=overwrite)
+                          clean=clean, overwrite=overwrite, inputs=inputs)
     try:
         while True:
             fraction, what = next(steps)

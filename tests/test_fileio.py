@@ -64,3 +64,57 @@ def test_a_failure_inside_leaves_neither_file_nor_temporary(tmp_path, error):
             f.write(b"half")
             raise error
     assert list(tmp_path.iterdir()) == []
+
+
+# -- left-overs of killed writers (issue 13, R13) ---------------------------------------------
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_the_next_write_removes_a_dead_writers_temp_and_nothing_else(tmp_path):
+    from convert.fileio import remove_stale_temps
+    target = tmp_path / "NAME_dancer1.bvh"
+    dead = tmp_path / f".NAME_dancer1.bvh.{_dead_pid()}-0123abcd.tmp"
+    live = tmp_path / f".NAME_dancer1.bvh.{os.getpid()}-0123abcd.tmp"
+    other = tmp_path / f".NAME_dancer2.bvh.{_dead_pid()}-0123abcd.tmp"
+    mine = tmp_path / ".NAME_dancer1.bvh.notes.tmp"
+    for path in (dead, live, other, mine):
+        path.write_bytes(b"x")
+    with atomic_write(target) as f:
+        f.write(b"data")
+    assert not dead.exists()
+    assert live.exists() and other.exists() and mine.exists()
+    assert remove_stale_temps(target, now=os.stat(live).st_mtime + 7200) == [live]
+
+
+def test_a_write_that_fails_leaves_no_temp_file(tmp_path):
+    with pytest.raises(OSError):
+        with atomic_write(tmp_path / "a.bvh") as f:
+            f.write(b"part")
+            raise OSError(28, "No space left on device")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_set_begun_by_a_dead_writer_is_its_leftovers_and_only_those(tmp_path, monkeypatch):
+    import convert.fileio as fileio
+    monkeypatch.setattr(fileio, "_records_folder", lambda: tmp_path / "records")
+    paths = [tmp_path / "d1.bvh", tmp_path / "d2.bvh"]
+    first = fileio.SetInProgress(paths)
+    first.writing(paths[0])
+    paths[0].write_bytes(b"half a set")
+    record = next((tmp_path / "records").iterdir())
+    # The writer is killed: its record now names a pid that is gone.
+    record.rename(record.with_name(record.name.replace(f".{os.getpid()}.", f".{_dead_pid()}.")))
+    again = fileio.SetInProgress(paths)
+    assert again.is_leftover(paths[0]) and not again.is_leftover(paths[1])
+    again.done()
+    assert not fileio.SetInProgress(paths).leftovers
+    # A live writer's set is never anyone's leftovers.
+    live = fileio.SetInProgress(paths)
+    live.writing(paths[0])
+    assert not fileio.SetInProgress(paths).leftovers
