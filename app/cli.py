@@ -10,6 +10,7 @@ printed as it is found, one ``dancecap: warning: ...`` line each on stderr.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -17,6 +18,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -28,10 +30,13 @@ from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
 from app.paths import keeps_journal
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
+from convert.bvh import BVH_UNITS
 from kinect.recordings import FORMATS, open_recording, sniff
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
+# The shell's code for a command stopped by Ctrl+C (128 + SIGINT).
+EXIT_INTERRUPTED = 130
 
 
 class CliError(Exception):
@@ -51,6 +56,43 @@ def _on_off(text: str) -> bool:
     if text not in ("on", "off"):
         raise argparse.ArgumentTypeError(f"expected on or off, not {text!r}")
     return text == "on"
+
+
+def _text(text: str) -> str:
+    """A text option (a title, a note): bytes that are not UTF-8 arrive as
+    lone surrogates, which no take, journal or terminal can hold."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise argparse.ArgumentTypeError(
+            f"not UTF-8 text: {text.encode('utf-8', 'backslashreplace').decode('ascii', 'replace')}"
+        ) from None
+    return text
+
+
+@contextlib.contextmanager
+def _naming(path) -> None:
+    """An error about this input that names no file names it: one line with file and place."""
+    try:
+        yield
+    except DancecapError as exc:
+        if exc.path is None:
+            exc.path = os.fspath(path)
+            exc.args = (exc._format(),)
+        raise
+
+
+def _open_input(path: Path, args, **options) -> Motion:
+    """``open_recording`` with the command's input options; its clock checked
+    before anything is sized from it."""
+    from convert.timing import check_clock
+
+    options.setdefault("fmt", args.from_)
+    with _naming(path):
+        motion = open_recording(path, fps_in=args.fps_in, report=_warn, bvh_units=args.units_in,
+                                **options)
+        check_clock(motion)
+    return motion
 
 
 def _speed(text: str) -> float | None:
@@ -188,7 +230,7 @@ def _print_library(line, library: dict) -> None:
 def cmd_info(args) -> int:
     path = _resolve_source(args.file)
     fmt = args.from_ or sniff(path)
-    motion = open_recording(path, fmt=fmt, fps_in=args.fps_in, report=_warn)
+    motion = _open_input(path, args, fmt=fmt)
     summary = summarize(motion, fmt)
     if summary["format"] == "ktake":
         from kinect.take import open_take
@@ -238,7 +280,7 @@ def cmd_record(args) -> int:
         source = OniSource(source_path, speed=args.speed, loop=args.seconds is not None)
     else:
         source_path = _resolve_source(args.source)
-        motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
+        motion = _open_input(source_path, args)
         if motion.n_frames == 0:
             raise CliError(f"{source_path}: the recording has no frames")
         # A finite take plays in a loop until the requested time has been recorded.
@@ -353,10 +395,12 @@ def cmd_convert(args) -> int:
     inputs = [_resolve_source(name) for name in args.inputs]
     out = _output_target(args.output, len(inputs))
     for path in inputs:
-        motion = open_recording(path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
+        motion = _open_input(path, args)
         try:
-            results = convert_to_bvh_files(motion, out if out is not None else path.parent,
-                                           name=path.stem, overwrite=args.force, **options)
+            with _naming(path):
+                results = convert_to_bvh_files(motion, out if out is not None else path.parent,
+                                               name=path.stem, overwrite=args.force,
+                                               inputs=inputs, **options)
         except OutputExists as exc:
             raise CliError(f"{exc} (use --force to replace it)") from None
         for r in results:
@@ -386,7 +430,7 @@ def cmd_check(args) -> int:
 
     bvh = read_bvh(args.bvh, report=_warn)
     source_path = _resolve_source(args.against)
-    motion = open_recording(source_path, fmt=args.from_, fps_in=args.fps_in, report=_warn)
+    motion = _open_input(source_path, args)
     found = dancers(motion)
     if not found:
         raise CliError(f"{source_path}: no dancer was tracked in any frame")
@@ -456,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"read the input as this format instead of sniffing it ({', '.join(FORMATS)})")
         p.add_argument("--fps-in", type=_positive, metavar="F",
                        help="frame rate of dataset files without timing (default 30)")
+        p.add_argument("--units-in", choices=BVH_UNITS, metavar="UNIT",
+                       help=f"length unit of a BVH input ({', '.join(BVH_UNITS)}; default: "
+                            "inferred from the skeleton's size, and said)")
 
     p = sub.add_parser("info", help="describe a take, BVH or dataset file")
     p.add_argument("file", help="a .ktake, .bvh or dataset file, or 'demo'")
@@ -472,12 +519,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replay speed factor, or 'max' for as fast as possible (default 1)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.ktake",
                    help="the new take file (never overwritten)")
-    p.add_argument("--title", help="the take's title, e.g. 'Solo, second try'")
-    p.add_argument("--dancer", help="who dances (names per body slot can be set later in the app)")
-    p.add_argument("--dance", help="the dance or piece, e.g. 'Salsa' or 'Giselle, act 2'")
-    p.add_argument("--notes", help="anything else worth keeping with the take")
-    p.add_argument("--place", help="where it is recorded, e.g. 'Studio 2, Zaragoza'")
-    p.add_argument("--recorded-by", help="who records it (default: your user name)")
+    p.add_argument("--title", type=_text, help="the take's title, e.g. 'Solo, second try'")
+    p.add_argument("--dancer", type=_text, help="who dances (names per body slot can be set later in the app)")
+    p.add_argument("--dance", type=_text, help="the dance or piece, e.g. 'Salsa' or 'Giselle, act 2'")
+    p.add_argument("--notes", type=_text, help="anything else worth keeping with the take")
+    p.add_argument("--place", type=_text, help="where it is recorded, e.g. 'Studio 2, Zaragoza'")
+    p.add_argument("--recorded-by", type=_text, help="who records it (default: your user name)")
     p.add_argument("--video", choices=("auto", "color", "depth", "none"), default="auto",
                    help="the source's images recorded as a video beside the take (auto: colour "
                         "where the source has it, else depth; a source without images records none)")
@@ -540,7 +587,16 @@ def main(argv: list[str] | None = None) -> int:
         from app.gui import run_app
         return run_app(args.source, args.output)
     try:
-        return args.run(args)
+        # numpy's floating-point warnings on hostile numbers are no message for
+        # the user: every reader reports what it refuses in its own words.
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=RuntimeWarning, module="numpy")
+            return args.run(args)
+    except KeyboardInterrupt:
+        # Files already written stay; the one in progress left no temporary file
+        # (convert.fileio.atomic_write removes it on the way out).
+        print("dancecap: stopped by Ctrl+C", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # The reader (``| head``) went away: not an error of ours.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
