@@ -88,6 +88,10 @@ def _open_input(path: Path, args, **options) -> Motion:
     from convert.timing import check_clock
 
     options.setdefault("fmt", args.from_)
+    if args.skip_damaged:
+        # Damaged take frames are refused by default; these leave them out,
+        # reported, and a gap in their place.
+        options["skip_damaged"] = True
     with _naming(path):
         motion = open_recording(path, fps_in=args.fps_in, report=_warn, bvh_units=args.units_in,
                                 **options)
@@ -500,6 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"read the input as this format instead of sniffing it ({', '.join(FORMATS)})")
         p.add_argument("--fps-in", type=_positive, metavar="F",
                        help="frame rate of dataset files without timing (default 30)")
+        p.add_argument("--skip-damaged", action="store_true",
+                       help="leave out a take's damaged frames (checksum mismatch), reported and "
+                            "kept as a gap, instead of refusing the take")
         p.add_argument("--units-in", choices=BVH_UNITS, metavar="UNIT",
                        help=f"length unit of a BVH input ({', '.join(BVH_UNITS)}; default: "
                             "inferred from the skeleton's size, and said)")

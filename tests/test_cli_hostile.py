@@ -265,6 +265,34 @@ def test_convert_onto_a_full_disk_is_one_line_and_leaves_no_file(tmp_path):
     assert list(out.iterdir()) == []
 
 
+# -- R04: a damaged take ------------------------------------------------------------------------
+
+def _skips_damaged() -> bool:
+    import inspect
+    return "skip_damaged" in inspect.signature(open_recording).parameters
+
+
+@pytest.mark.parametrize("command", ["convert", "check", "record"])
+def test_a_damaged_take_is_refused_by_default_and_skipped_when_asked(tmp_path, command):
+    if not _skips_damaged():
+        pytest.skip("open_recording has no skip_damaged yet (engineer Q's reader)")
+    src = repro("r04_damaged_frame6.ktake")
+    against = repro("r_demo3s.ktake")
+    run_cli("convert", str(against), "-o", str(tmp_path / "good.bvh"), check_rc=0)
+    bvh = sorted(tmp_path.glob("good*.bvh"))[0]
+    out = tmp_path / ("x.ktake" if command == "record" else "x.bvh")
+    args = {"convert": ["convert", str(src), "-o", str(out)],
+            "check": ["check", str(bvh), "--against", str(src)],
+            "record": ["record", "--source", str(src), "--speed", "max", "-o", str(out)]}[command]
+    rc, _, err = run_cli(*args)
+    assert rc == 2
+    assert "r04_damaged_frame6.ktake" in one_line(err)
+    assert not out.exists()
+    rc, _, err = run_cli(*args, "--skip-damaged")
+    assert rc == 0, err
+    assert "damaged" in err
+
+
 # -- R15: BVH input units ----------------------------------------------------------------------
 
 def test_units_in_overrides_the_guess_of_a_bvh_input(tmp_path):
