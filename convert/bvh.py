@@ -178,7 +178,7 @@ def read_bvh(path: str | os.PathLike, *, strict: bool = True, report: Report | N
     and bones and positions beyond :data:`MAX_BONE_M` and :data:`MAX_POSITION_M`
     in it are refused at their line.
     """
-    return _parse(read_input(path), os.fspath(path), strict, report, _known_units(units))
+    return _parse(read_input(path), os.fspath(path), strict, report, _known_units(units, path))
 
 
 def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None, *, strict: bool = True,
@@ -189,12 +189,12 @@ def parse_bvh(text: str | bytes, path: str | os.PathLike | None = None, *, stric
     """
     data = text.encode("utf-8") if isinstance(text, str) else bytes(text)
     return _parse(data, None if path is None else os.fspath(path), strict, report,
-                  _known_units(units))
+                  _known_units(units, path))
 
 
-def _known_units(units: str | None) -> str | None:
+def _known_units(units: str | None, path: str | os.PathLike | None) -> str | None:
     if units is not None and units not in BVH_UNITS:
-        raise ConvertError(f"unknown BVH units {units!r} (known: {', '.join(BVH_UNITS)})")
+        raise ConvertError(f"unknown BVH units {units!r} (known: {', '.join(BVH_UNITS)})", path=path)
     return units
 
 

@@ -229,8 +229,7 @@ def test_units_are_guessed_or_given_and_bound_the_values(tmp_path, cmu_text):
     guessed = read_bvh(CMU_131).units
     assert guessed.name == "cmu" and guessed.span > 0
     assert read_bvh(CMU_131, units="cm").units.metres_per_unit == 0.01
-    with pytest.raises(ConvertError, match="unknown BVH units 'furlong'"):
-        read_bvh(CMU_131, units="furlong")
+    _refused(CMU_131, "unknown BVH units 'furlong'", units="furlong")
     # A 25-unit bone is a giant in metres and an ordinary thigh in centimetres.
     path = tmp_path / "thigh.bvh"
     path.write_text(cmu_text.replace("OFFSET 2.49329 -6.85026 0.00000", "OFFSET 0 -25 0", 1))
