@@ -419,6 +419,11 @@ def run_cli(command: str, args: list[str], cwd: Path) -> Run:
                    seconds, usage.ru_maxrss * 1024, killed.is_set())
 
 
+def _profile(fmt: str) -> list[str]:
+    """convert's profile option: skeletons other than the Kinect's have no HumanIK names."""
+    return ["--profile", "kinect"] if fmt in ("bvh", "keraal_vicon") else []
+
+
 def _error_lines(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if not line.startswith("dancecap: warning:")]
 
@@ -457,7 +462,7 @@ def judge(mutant: Mutant, work: Path, good_bvh: dict[str, Path]) -> Verdict:
     path = work / mutant.name
     path.write_bytes(mutant.data)
     names = [mutant.name, Path(mutant.name).stem]
-    profile = ["--profile", "kinect"] if mutant.fmt == "bvh" else []
+    profile = _profile(mutant.fmt)
 
     def run(command: str, args: list[str], out_dir: Path | None = None,
             extra: list[str] = ()) -> Run:
@@ -497,7 +502,7 @@ def good_outputs(fmt: str, folder: Path) -> dict[str, Path]:
         (sub / "out").mkdir(parents=True)
         src = sub / Path(rel).name
         src.write_bytes(base_bytes(fmt, rel))
-        profile = ["--profile", "kinect"] if fmt == "bvh" else []
+        profile = _profile(fmt)
         r = run_cli("convert", [str(src), *profile, "-o", f"{sub / 'out'}/"], sub)
         written = sorted((sub / "out").glob("*.bvh"))
         if r.returncode != 0 or not written:
