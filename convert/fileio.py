@@ -60,17 +60,22 @@ def _temp_pattern(name: str) -> re.Pattern:
 
 
 def _pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` may still be writing (a zombie, killed but not yet
+    reaped by its parent, is not)."""
     if pid == os.getpid():
         return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except PermissionError:
-        return True  # someone else's process
     except OSError:
+        return True  # someone else's process, or no way to tell: assume alive
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            # "pid (comm) state ...": the state follows the last ')'.
+            return f.read().rpartition(b")")[2].split()[0] not in (b"Z", b"X")
+    except (OSError, IndexError):
         return True
-    return True
 
 
 def remove_stale_temps(path: str | os.PathLike, *, now: float | None = None) -> list[Path]:
@@ -175,11 +180,14 @@ class SetInProgress:
         for record, pid in self._records():
             if _pid_alive(pid):
                 continue
-            try:
-                names = json.loads(record.read_text(encoding="utf-8"))["written"]
-                leftovers.update(Path(name) for name in names if Path(name) in self.paths)
-            except (OSError, ValueError, KeyError, TypeError):
-                pass
+            if record.name.startswith(self._key + "."):
+                try:
+                    names = json.loads(record.read_text(encoding="utf-8"))["written"]
+                    leftovers.update(Path(name) for name in names if Path(name) in self.paths)
+                except (OSError, ValueError, KeyError, TypeError):
+                    pass
+            elif not _older_than(record, _RECORD_AGE_S):
+                continue  # another set's, waiting for its own rerun
             record.unlink(missing_ok=True)
         self.leftovers = frozenset(p for p in leftovers if p.exists())
         if self.leftovers:
@@ -191,7 +199,7 @@ class SetInProgress:
         try:
             if hasattr(os, "getuid") and folder.stat().st_uid != os.getuid():
                 return
-            entries = list(folder.glob(f"{self._key}.*.json"))
+            entries = list(folder.glob("*.json"))
         except OSError:
             return
         for record in entries:
@@ -217,6 +225,18 @@ class SetInProgress:
 
     def done(self) -> None:
         self._own.unlink(missing_ok=True)
+
+
+# A dead writer's record of another set is pruned after a week (cancelled
+# conversions in the app leave theirs, and nothing else would remove them).
+_RECORD_AGE_S = 7 * 24 * 3600.0
+
+
+def _older_than(path: Path, age_s: float) -> bool:
+    try:
+        return time.time() - path.stat().st_mtime > age_s
+    except OSError:
+        return False
 
 
 def _records_folder() -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import stat
+import time
 
 import pytest
 
@@ -118,3 +119,19 @@ def test_a_set_begun_by_a_dead_writer_is_its_leftovers_and_only_those(tmp_path, 
     live = fileio.SetInProgress(paths)
     live.writing(paths[0])
     assert not fileio.SetInProgress(paths).leftovers
+
+
+def test_a_killed_writer_not_yet_reaped_counts_as_gone():
+    import signal
+    import subprocess
+    import sys
+    from convert.fileio import _pid_alive
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    assert _pid_alive(child.pid)
+    child.send_signal(signal.SIGKILL)
+    # A zombie until reaped: os.kill(pid, 0) still succeeds on it.
+    deadline = time.monotonic() + 30
+    while _pid_alive(child.pid):
+        assert time.monotonic() < deadline, "the killed child still counts as alive"
+    child.wait()
+    assert not _pid_alive(child.pid)
