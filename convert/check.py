@@ -132,7 +132,7 @@ def check_bvh(bvh: Bvh, motion: Motion, *, body: int | None = 0, fps: float | No
     if source is None or end_source is None:
         # Imported here: profiles depends on much more than checking needs.
         from convert.profiles import source_mapping
-        source, end_source = source_mapping(sk.names, motion.joint_set)
+        source, end_source = source_mapping(sk.names, motion.joint_set, path=bvh.path)
     source = np.asarray(source, dtype=np.int64)
     end_source = np.asarray(end_source, dtype=np.int64)
     if source.shape != (sk.n_joints,) or end_source.shape != (sk.n_joints,):

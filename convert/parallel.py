@@ -87,15 +87,14 @@ def run_tree(task: Callable[[int, R | None], R], parents, frames: int) -> None:
             children[p].append(j)
     roots = [j for j, p in enumerate(parents) if p < 0]
     if workers(frames) < 2:
-        def visit(j: int, inherited) -> None:
+        # Depth first with a stack, not recursion: a hierarchy may be thousands deep.
+        stack = [(root, None) for root in reversed(roots)]
+        while stack:
+            j, inherited = stack.pop()
             result = task(j, inherited)
-            for c in children[j]:
-                visit(c, result)
-
-        for root in roots:
-            visit(root, None)
+            stack.extend((c, result) for c in reversed(children[j]))
         return
-    height = [_height(j, children) for j in range(len(parents))]
+    height = _heights(roots, children)
     with ThreadPoolExecutor(max_workers=workers(frames)) as pool:
         pending = {pool.submit(task, root, None): root for root in roots}
         while pending:
@@ -107,6 +106,13 @@ def run_tree(task: Callable[[int, R | None], R], parents, frames: int) -> None:
                     pending[pool.submit(task, c, result)] = c
 
 
-def _height(j: int, children: list[list[int]]) -> int:
-    """Length of the longest chain of descendants below node ``j``."""
-    return max((1 + _height(c, children) for c in children[j]), default=0)
+def _heights(roots: list[int], children: list[list[int]]) -> list[int]:
+    """For every node, the length of the longest chain of descendants below it
+    (computed leaves first, without recursion)."""
+    order = list(roots)
+    for j in order:  # grows as it goes: breadth first from the roots
+        order.extend(children[j])
+    height = [0] * len(children)
+    for j in reversed(order):
+        height[j] = max((1 + height[c] for c in children[j]), default=0)
+    return height

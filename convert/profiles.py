@@ -352,11 +352,12 @@ def guess_joint_set(names) -> JointSet:
     return identify_rig(names)[0]
 
 
-def source_mapping(names, joint_set: JointSet) -> tuple[np.ndarray, np.ndarray]:
+def source_mapping(names, joint_set: JointSet, *, path=None) -> tuple[np.ndarray, np.ndarray]:
     """(source (N,), end_source (N,)) int64 for the BVH joint ``names`` of a rig
     built from ``joint_set`` by either profile, as in :class:`~convert.rig.Rig`.
 
-    Raises ConvertError when the names are not those of such a rig.
+    Raises ConvertError, naming the BVH file ``path``, when the names are not
+    those of such a rig.
     """
     names = tuple(names)
     for profile in PROFILES:
@@ -366,4 +367,5 @@ def source_mapping(names, joint_set: JointSet) -> tuple[np.ndarray, np.ndarray]:
             continue
         if table.names == names:
             return table.source.copy(), table.end_source.copy()
-    raise ConvertError(f"the BVH joints are not a dancecap rig of joint set {joint_set.name!r}")
+    raise ConvertError(f"the BVH joints are not a dancecap rig of joint set {joint_set.name!r}",
+                       path=path)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from convert import parallel
-from convert.parallel import MIN_FRAMES, thread_map, workers
+from convert.parallel import MIN_FRAMES, run_tree, thread_map, workers
 
 
 def test_results_come_back_in_order_and_large_work_uses_threads(monkeypatch):
@@ -125,3 +125,16 @@ def test_thread_imap_raises_a_piece_s_exception_when_its_result_is_taken(monkeyp
     assert [next(results) for _ in range(5)] == [0, 1, 2, 3, 4]
     with pytest.raises(ValueError, match="piece 5"):
         next(results)
+
+
+def test_a_chain_thousands_deep_runs_without_recursion():
+    """A 1,200-joint chain (a hostile BVH's hierarchy) on one thread and on several."""
+    import sys
+
+    n = 5 * sys.getrecursionlimit()
+    parents = [-1] + list(range(n - 1))
+    for frames in (1, 10**6):  # one worker, then the pool
+        seen = []
+        run_tree(lambda j, inherited: seen.append((j, inherited)) or j, parents, frames)
+        assert [j for j, _ in seen] == list(range(n))
+        assert all(inherited == (None if j == 0 else j - 1) for j, inherited in seen)
