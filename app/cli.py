@@ -28,6 +28,7 @@ from convert.motion import Motion
 from convert.names import dancer_number
 from convert.pipeline import CLEAN_DEFAULT, METHODS, UNITS
 from convert.profiles import PROFILES
+from app.cli_library import printable
 from app.paths import keeps_journal
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.bvh import BVH_UNITS
@@ -105,7 +106,7 @@ def _speed(text: str) -> float | None:
 
 def _warn(line: str) -> None:
     """A reader's non-fatal finding, printed at once (``open_recording(report=...)``)."""
-    print(f"dancecap: warning: {line}", file=sys.stderr, flush=True)
+    print(f"dancecap: warning: {printable(line)}", file=sys.stderr, flush=True)
 
 
 def _rotation_order(text: str) -> str:
@@ -163,8 +164,6 @@ def _jsonable(value) -> bool:
 def _print_info(path: Path, s: dict) -> None:
     from app.text import body_label
 
-    from app.cli_library import printable
-
     out = sys.stdout
     meta = s["meta"]
 
@@ -200,6 +199,7 @@ def _print_info(path: Path, s: dict) -> None:
     width = max(len(n) for n in s["joint_states"]) + 2
     print(f"\n{'joint':<{width}}{'tracked':>9}{'inferred':>10}{'missing':>9}", file=out)
     for name, f in s["joint_states"].items():
+        name = printable(name)
         print(f"{name:<{width}}{f['tracked']:>9.1%}{f['inferred']:>10.1%}{f['missing']:>9.1%}", file=out)
 
 
@@ -478,6 +478,11 @@ def cmd_devices(args) -> int:
 
 # -- entry point --------------------------------------------------------------------------------
 
+def _error(line: str) -> None:
+    """The one line of a failed command; what came from a file (names, titles) escaped."""
+    print(f"dancecap: {printable(line)}", file=sys.stderr)
+
+
 class _Parser(argparse.ArgumentParser):
     """Usage errors as one line, like every other bad input."""
 
@@ -609,10 +614,10 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     except (DancecapError, CliError) as exc:
-        print(f"dancecap: {exc}", file=sys.stderr)
+        _error(str(exc))
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"dancecap: {where}{exc.strerror or exc}", file=sys.stderr)
+        _error(f"{where}{exc.strerror or exc}")
     return EXIT_BAD_INPUT
 
 

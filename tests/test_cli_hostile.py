@@ -314,3 +314,15 @@ def test_no_numpy_warning_reaches_the_terminal(name):
     _, _, err = run_cli("info", str(repro(name)))
     assert "RuntimeWarning" not in err
     assert "Traceback" not in err
+
+
+# -- control characters ------------------------------------------------------------------------
+
+def test_control_characters_in_an_error_line_are_escaped(tmp_path):
+    name = tmp_path / "bad\x1b[2Jname\r.bvh"
+    name.write_text("not a bvh\n")
+    rc, _, err = run_cli("convert", str(name), "-o", str(tmp_path / "x.bvh"))
+    assert rc == 2
+    line = one_line(err)
+    assert "\x1b" not in line and "\r" not in line
+    assert "bad\\x1b[2Jname\\x0d.bvh" in line
