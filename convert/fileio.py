@@ -52,11 +52,8 @@ def temp_path_for(path: Path) -> Path:
 
 
 def _temp_pattern(name: str) -> re.Pattern:
-    # Ours only: this name's temporary files (one level nested: a FileSet's
-    # staged file written through atomic_write), and the pid-less ones of
-    # earlier versions.
-    tag = r"\.(?:(\d+)-)?[0-9a-f]{8}\.tmp"
-    return re.compile(rf"\.{{1,2}}{re.escape(name)}{tag}(?:{tag})?")
+    # Ours only: this name's temporary files, and the pid-less ones of earlier versions.
+    return re.compile(rf"\.{re.escape(name)}\.(?:(\d+)-)?[0-9a-f]{{8}}\.tmp")
 
 
 def _pid_alive(pid: int) -> bool:
@@ -103,7 +100,7 @@ def remove_stale_temps(path: str | os.PathLike, *, now: float | None = None) -> 
             continue
         if not stat.S_ISREG(info.st_mode):
             continue
-        pid = match.group(1) or match.group(2)
+        pid = match.group(1)
         gone = pid is not None and not _pid_alive(int(pid))
         if gone or now - info.st_mtime > STALE_TEMP_AGE_S:
             try:
