@@ -210,6 +210,10 @@ def test_ctrl_c_during_convert_is_one_line_exit_130_and_keeps_the_finished_dance
     assert temp_files(out) == []
     assert read_bvh(first).n_frames > 0
     assert not (out / "duet_dancer2.bvh").exists()
+    # The interrupted set is completed by the same command again, without --force.
+    rc, _, err = run_cli("convert", str(long_duet), "-o", f"{out}{os.sep}", "--clean", "off")
+    assert rc == 0, err
+    assert sorted(p.name for p in out.iterdir()) == ["duet_dancer1.bvh", "duet_dancer2.bvh"]
 
 
 def test_ctrl_c_while_a_file_is_written_leaves_no_temporary_file(long_duet, tmp_path):
