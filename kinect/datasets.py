@@ -44,6 +44,16 @@ Formats (``FORMATS``) and what the reader does beyond the column layout:
   comma separated with a trailing comma; state 0 becomes NaN.
 
 Errors are :class:`KinectError` located as ``path:line: what is wrong``.
+
+Untrusted values (:mod:`convert.limits`, the rules every reader applies): a
+number is ASCII digits as written by the datasets' tools (``1_000`` and
+full-width digits are not numbers here); ``inf``, ``nan`` and a number that
+does not fit (``1e308`` as a coordinate) are errors at their line, as is a
+position beyond 20 m from the sensor or a tracking state outside 0..2.
+Clock: a frame index or timestamp jumping more than an hour is an error at
+its line; a jump of over 1000 frame times is kept as a gap (reported by
+:func:`kinect.recordings.open_recording`).  A UTF-8 byte order mark is
+accepted.  Only regular files are read (:func:`convert.fileio.open_input`).
 """
 
 from __future__ import annotations
@@ -55,6 +65,9 @@ from typing import NoReturn
 
 import numpy as np
 
+from convert import limits
+from convert.errors import ConvertError
+from convert.fileio import open_input, read_input
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Motion
 from convert.rotations import (R_ZUP_TO_YUP, matrix_to_quat, quat_to_matrix, quat_valid,
                                quat_wxyz_to_xyzw)
@@ -99,6 +112,7 @@ _BY_COUNT = {61: "utkinect", 81: "msrc12", 4: "msr_action3d", 175: "keraal", 119
 _LABANOTATION_FIELDS = 1 + 25 * 4
 _INTEGER = re.compile(r"[+-]?\d+")
 _SNIFF_BYTES = 16384
+_NOT_NUMERIC = re.compile(r"[^\x00-\x7f]|_")
 
 # MSR Action3D joint (1-based) for each Kinect SDK v1 joint, from the dataset's body model.
 _MSR_FOR_SDK = np.array([7, 4, 3, 20, 1, 8, 10, 12, 2, 9, 11, 13, 5, 14, 16, 18, 6, 15, 17, 19]) - 1
@@ -147,8 +161,10 @@ def sniff_format(path: str | os.PathLike) -> str | None:
     line lets a reader report a later malformed line by its number.
     """
     try:
-        with open(path, "rb") as f:
+        with open_input(path) as f:
             head = f.read(_SNIFF_BYTES)
+    except ConvertError as exc:
+        raise KinectError(exc.message, path=path) from None
     except OSError as exc:
         raise KinectError(f"cannot read: {exc.strerror}", path=path) from None
     if b"\0" in head:
@@ -200,23 +216,27 @@ def read_dataset(path: str | os.PathLike, *, fmt: str | None = None,
     """
     if fmt is not None and fmt not in FORMATS:
         raise KinectError(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})", path=path)
-    if fps_in is not None and not (np.isfinite(fps_in) and fps_in > 0):
-        raise KinectError(f"fps_in must be a positive number, got {fps_in!r}", path=path)
+    if fps_in is not None and limits.fps_problem(fps_in):
+        raise KinectError(f"fps_in: {limits.fps_problem(fps_in)}", path=path)
     lines = _read_lines(path)
     if fmt is None:
         fmt = _sniff_line(lines.texts[0])
         if fmt is None:
             lines.fail(0, f"not a recognised recording (known formats: {', '.join(FORMATS)})")
+    # Python's float() takes '1_000' and full-width digits; no dataset writes them.
+    odd = next((row for row, text in enumerate(lines.texts) if _NOT_NUMERIC.search(text)), None)
+    if odd is not None:
+        lines.fail(odd, f"{_NOT_NUMERIC.search(lines.texts[odd]).group()!r} is not part of a "
+                        f"number")
     fps = DEFAULT_FPS if fps_in is None else float(fps_in)
     return _READERS[fmt](lines, fps)
 
 
 def _read_lines(path) -> _Lines:
     try:
-        with open(path, "rb") as f:
-            data = f.read()
-    except OSError as exc:
-        raise KinectError(f"cannot read: {exc.strerror}", path=path) from None
+        data = read_input(path)
+    except ConvertError as exc:
+        raise KinectError(exc.message, path=path) from None
     name = os.fspath(path)
     bad = data.find(b"\0")
     if bad < 0:
@@ -227,6 +247,7 @@ def _read_lines(path) -> _Lines:
     if bad >= 0:
         raise KinectError("binary data, not a text recording", path=name,
                           line=data.count(b"\n", 0, bad) + 1)
+    text = text.removeprefix("\ufeff")
     numbers, texts = [], []
     for number, line in enumerate(text.split("\n"), start=1):
         line = line.strip()
@@ -304,17 +325,27 @@ def _assumed(fps: float) -> str:
 def _build(lines: _Lines, fmt: str, joint_set: JointSet, positions_m: np.ndarray,
            times_s: np.ndarray, fps: float, timing: str, *, unseen: np.ndarray | None = None,
            states: np.ndarray | None = None, orientations_abs: np.ndarray | None = None,
-           frame_values: dict[str, np.ndarray] | None = None, **meta) -> Motion:
+           frame_values: dict[str, np.ndarray] | None = None, row_of=None, **meta) -> Motion:
     """Assemble the one-body motion.
 
     ``positions_m`` (frames, joints, 3) metres; joints at (0, 0, 0) or marked
     in ``unseen`` (frames, joints) become NaN / NOT_TRACKED.  ``states``
     (frames, joints) defaults to TRACKED; ``orientations_abs`` is
-    (frames, joints, 4) xyzw.
+    (frames, joints, 4) xyzw.  ``row_of(frame, joint)`` is the row of
+    ``lines`` holding a joint, for a format with more than one line per frame.
+    The values and the clock are checked against :mod:`convert.limits`.
     """
     missing = (positions_m == 0).all(axis=-1)
     if unseen is not None:
         missing |= unseen
+    far = limits.far_position(np.where(missing[..., None], np.nan, positions_m))
+    if far is not None:
+        (frame, joint), distance = far
+        lines.fail(frame if row_of is None else row_of(frame, joint),
+                   f"joint {joint_set.names[joint]}: {limits.far_message(distance)}")
+    problem = limits.clock_problem(times_s)
+    if problem is not None:
+        lines.fail(problem[0] if row_of is None else row_of(problem[0], 0), problem[1])
     positions_m = positions_m.astype(np.float32)
     positions_m[missing] = np.nan
     if states is None:
@@ -358,7 +389,8 @@ def _read_msr_action3d(lines: _Lines, fps: float) -> Motion:
     confidence = joints[..., 3]
     times_s, timing = _assumed_times(len(joints), fps)
     return _build(lines, "msr_action3d", KINECT_V1, joints[..., :3], times_s, fps, timing,
-                  states=np.where(confidence > 0, TRACKED, INFERRED))
+                  states=np.where(confidence > 0, TRACKED, INFERRED),
+                  row_of=lambda frame, joint: 20 * frame + int(_MSR_FOR_SDK[joint]))
 
 
 def _precog_header_problem(header: str) -> str | None:
@@ -420,10 +452,12 @@ def _unit_or_none(lines: _Lines, Q: np.ndarray) -> np.ndarray:
     Any other quaternion must be of unit norm; one that is not fails at its line.
     """
     none = (Q == 0).all(axis=-1)
-    bad = np.argwhere(~none & ~quat_valid(Q))
+    with np.errstate(all="ignore"):  # 1e308 squared: the norm is inf, and an error below
+        bad = np.argwhere(~none & ~quat_valid(Q))
     if bad.size:
         row, joint = bad[0]
-        norm = np.linalg.norm(Q[row, joint])
+        with np.errstate(all="ignore"):
+            norm = np.linalg.norm(Q[row, joint])
         lines.fail(row, f"joint {joint + 1}: quaternion norm {norm:.4g} is not 1")
     return np.where(none[..., None], np.nan, Q)
 

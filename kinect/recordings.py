@@ -16,8 +16,10 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+from convert import limits
 from convert.bvh import BVH_UNITS, Report, bvh_to_motion, guess_bvh_units, read_bvh
-from convert.errors import located
+from convert.errors import ConvertError, located
+from convert.fileio import open_input
 from convert.motion import Motion
 from kinect import datasets
 from kinect.errors import KinectError
@@ -33,10 +35,12 @@ FORMATS: dict[str, str] = {
 def sniff(path: str | os.PathLike) -> str | None:
     """The format name of the file at ``path``, or None when nothing matches."""
     try:
-        with open(path, "rb") as f:
+        with open_input(path) as f:
             head = f.read(4096)
+    except ConvertError as exc:
+        raise KinectError(exc.message, path=path) from None
     except OSError as exc:
-        raise KinectError(exc.strerror or str(exc), path=path) from None
+        raise KinectError(f"cannot read: {exc.strerror or exc}", path=path) from None
     if head.startswith(TAKE_MAGIC):
         return "ktake"
     if head.lstrip(b"\xef\xbb\xbf \t\r\n").upper().startswith(b"HIERARCHY"):
@@ -46,7 +50,8 @@ def sniff(path: str | os.PathLike) -> str | None:
 
 def open_recording(path: str | os.PathLike, *, fmt: str | None = None,
                    fps_in: float | None = None, report: Report | None = None,
-                   strict: bool = True, bvh_units: str | None = None) -> Motion:
+                   strict: bool = True, bvh_units: str | None = None,
+                   skip_damaged: bool = False) -> Motion:
     """Read ``path`` as a Motion; raises a DancecapError naming the file and the place.
 
     ``fps_in`` gives the frame rate of dataset files without timing (30 by
@@ -57,10 +62,20 @@ def open_recording(path: str | os.PathLike, *, fmt: str | None = None,
     :data:`convert.bvh.BVH_UNITS`) gives a BVH file's length unit; by default
     it is inferred (:func:`convert.bvh.guess_bvh_units`) and reported.  A BVH
     motion's ``meta["bvh_units"]`` names the unit it was read in.
+
+    A take with frames whose checksum fails is refused (KinectError naming
+    the first damaged frame and its offset); ``skip_damaged=True`` leaves
+    those frames out instead, reports how many and where, and notes the
+    count in ``meta["damaged_frames_skipped"]``: a copy of the motion has a
+    gap in their place, never the damaged values.  Gaps in a recording's
+    clock (:mod:`convert.limits`) are reported.
     """
     path = Path(path)
-    if not path.is_file():
-        raise KinectError("no such file" if not path.exists() else "not a file", path=path)
+    try:
+        # Only a regular file is read (a FIFO could block, a device never end).
+        open_input(path).close()
+    except ConvertError as exc:
+        raise KinectError(exc.message, path=path) from None
     if fmt is not None and fmt not in FORMATS:
         raise KinectError(f"unknown format {fmt!r} (known: {', '.join(FORMATS)})", path=path)
     if bvh_units is not None and bvh_units not in BVH_UNITS:
@@ -72,11 +87,22 @@ def open_recording(path: str | os.PathLike, *, fmt: str | None = None,
                           f"{', '.join(FORMATS)})", path=path)
     tell = report or (lambda line: None)
     if fmt == "ktake":
-        take = open_take(path)
+        take = open_take(path, damaged="skip" if skip_damaged else "refuse")
         if take.dropped_bytes:
             tell(located(f"{take.dropped_bytes} incomplete bytes at the end were dropped (a cut-off "
                          "recording; every complete frame was kept)", path=path))
-        return take.motion
+        motion = take.motion
+        skipped = take.skipped_frames
+        if skipped.size:
+            first = int(skipped[0])
+            tell(located(f"{len(skipped)} damaged frame{'s' if len(skipped) > 1 else ''} "
+                         f"(checksum mismatch) left out, the first frame {first} at offset "
+                         f"{take.data_offset + first * take.record_size}: a gap in their place",
+                         path=path))
+            motion = replace(motion, meta={**motion.meta,
+                                           "damaged_frames_skipped": len(skipped)})
+        _report_gaps(motion, path, tell)
+        return motion
     if fmt == "bvh":
         bvh = read_bvh(path, strict=strict, report=report)
         if bvh_units is None:
@@ -86,8 +112,15 @@ def open_recording(path: str | os.PathLike, *, fmt: str | None = None,
         motion = bvh_to_motion(bvh, scale=BVH_UNITS[bvh_units])
         return replace(motion, meta={**motion.meta, "bvh_units": bvh_units})
     motion = datasets.read_dataset(path, fmt=fmt, fps_in=fps_in)
+    _report_gaps(motion, path, tell)
     repeated = motion.meta.get("duplicate_frames", 0)
     if repeated:
         tell(located(f"{repeated} frame{'s' if repeated > 1 else ''} repeat the frame index of the "
                      "line before: kept as extra frames at the same time", path=path))
     return motion
+
+
+def _report_gaps(motion: Motion, path, tell) -> None:
+    gaps = limits.clock_gaps(motion.times_s)
+    if gaps.size:
+        tell(located(limits.gaps_finding(motion.times_s, gaps), path=path))

@@ -51,7 +51,15 @@ vectorised pass) and the checksum of the last record.  A torn tail (a record
 cut off by a kill, zeros or garbage left by a power loss) is dropped and
 counted in :attr:`Take.dropped_bytes`.  Damage before valid records is not a
 torn tail and is an error.  The checksums of the other records are checked by
-:meth:`Take.verify` and by :meth:`Take.read_frame`.
+:meth:`Take.verify` and by :meth:`Take.read_frame`, or at opening, for every
+record, with ``open_take(path, damaged="refuse")`` (what reading a take as a
+recording does) or ``damaged="skip"`` (damaged frames left out and listed).
+
+The file is untrusted: its clock and values keep the bounds of
+:mod:`convert.limits` (finite, non-decreasing times, jumps of at most an
+hour, ``fps_nominal`` 0.1..10,000; positions within 20 m, states 0..2), else
+opening is an error naming the frame and its offset.  Jumps of over 1000
+frame times are kept and listed in :attr:`Take.gaps`.
 """
 
 from __future__ import annotations
@@ -69,8 +77,9 @@ from typing import Callable
 
 import numpy as np
 
+from convert import limits
 from convert.errors import ConvertError
-from convert.fileio import atomic_write, fsync_directory
+from convert.fileio import atomic_write, fsync_directory, open_input
 from convert.motion import Frame, Motion
 from convert.skeleton import JointSet
 from kinect.errors import KinectError
@@ -192,9 +201,10 @@ class TakeWriter:
                 or not 1 <= max_bodies <= MAX_BODIES):
             raise KinectError(f"max_bodies must be 1..{MAX_BODIES}, got {max_bodies!r}",
                               path=self.path)
-        if not (isinstance(fps_nominal, numbers.Real) and math.isfinite(fps_nominal)
-                and fps_nominal > 0):
-            raise KinectError(f"fps_nominal must be positive, got {fps_nominal!r}", path=self.path)
+        if not isinstance(fps_nominal, numbers.Real) or limits.fps_problem(fps_nominal):
+            raise KinectError(f"fps_nominal must be a rate of {1 / limits.MAX_FRAME_TIME_S:g}.."
+                              f"{1 / limits.MIN_FRAME_TIME_S:g} fps, got {fps_nominal!r}",
+                              path=self.path)
         if gravity is not None:
             gravity = np.asarray(gravity, dtype=np.float32)
             if gravity.shape != (3,) or not np.isfinite(gravity).all():
@@ -313,6 +323,7 @@ class TakeWriter:
                               where=where)
         time_s = float(frame.time_s)
         self._check_time(time_s, where)
+        self._check_values(pos[None], arrays["states"][None], self._frames)
 
         self._record[...] = self._blank
         f = self._fields
@@ -357,9 +368,11 @@ class TakeWriter:
         n = motion.n_frames
         if n == 0:
             return
-        if not np.isfinite(motion.times_s).all():
-            raise KinectError("times_s must be finite", path=self.path, where=where)
         self._check_time(float(motion.times_s[0]), where)
+        problem = limits.clock_problem(motion.times_s, median=False)
+        if problem is not None:
+            raise KinectError(problem[1], path=self.path, where=f"frame {self._frames + problem[0]}")
+        self._check_values(motion.positions_m, motion.states, self._frames)
 
         for start in range(0, n, _WRITE_CHUNK):
             stop = min(start + _WRITE_CHUNK, n)
@@ -427,9 +440,28 @@ class TakeWriter:
                               path=self.path)
 
     def _check_time(self, time_s: float, where: str) -> None:
-        if not math.isfinite(time_s) or time_s < self._last_time_s:
-            raise KinectError(f"time {time_s} s is not finite or goes back (last frame at "
-                              f"{self._last_time_s} s)", path=self.path, where=where)
+        if (not math.isfinite(time_s) or time_s < self._last_time_s
+                or (self._frames and time_s - self._last_time_s > limits.MAX_JUMP_S)):
+            raise KinectError(f"time {time_s} s is not finite, goes back or jumps more than "
+                              f"{limits.MAX_JUMP_S:g} s (last frame at {self._last_time_s} s)",
+                              path=self.path, where=where)
+
+    def _check_values(self, positions_m: np.ndarray, states: np.ndarray, first: int) -> None:
+        """Refuse what the reader would refuse (:mod:`convert.limits`): a take never holds
+        positions beyond 20 m or states outside 0..2.  Arrays are (frames, bodies, joints, ...),
+        the first one being frame ``first``."""
+        far = limits.far_position(positions_m)
+        if far is not None:
+            (k, body, joint), distance = far
+            raise KinectError(f"body slot {body + 1}, joint {self.joint_set.names[joint]}: "
+                              f"{limits.far_message(distance)}", path=self.path,
+                              where=f"frame {first + k}")
+        state = limits.bad_state(states)
+        if state is not None:
+            k, body, joint = state
+            raise KinectError(f"body slot {body + 1}, joint {self.joint_set.names[joint]}: "
+                              f"tracking state {states[k, body, joint]} is not 0, 1 or 2",
+                              path=self.path, where=f"frame {first + k}")
 
     def _write(self, data, n_frames: int) -> None:
         """Write all of ``data`` (holding ``n_frames`` records) at the end of the file."""
@@ -478,7 +510,11 @@ class Take:
     torn tail left out, ``header`` the JSON header, ``joint_set`` the motion's,
     ``data_offset`` and ``record_size`` where the records are.  The arrays of
     a record whose checksum fails hold whatever the damage left: call
-    :meth:`verify` before trusting ``motion`` as a whole.
+    :meth:`verify` before trusting ``motion`` as a whole, or open with
+    ``damaged="refuse"`` or ``"skip"``.  ``skipped_frames`` (indices in the
+    file) are the damaged frames ``damaged="skip"`` left out of ``motion``
+    (a copy then, not views); ``gaps`` are the frames of ``motion`` that
+    follow a gap in the clock (:func:`convert.limits.clock_gaps`).
     """
 
     def __init__(self, path: str, header: dict, joint_set: JointSet, data_offset: int,
@@ -493,6 +529,8 @@ class Take:
         self._records: np.ndarray | None = None
         self.frames = 0
         self.dropped_bytes = 0
+        self.skipped_frames = np.zeros(0, dtype=np.int64)
+        self.gaps = np.zeros(0, dtype=np.int64)
         self.motion: Motion | None = None
 
     def read_frame(self, i: int) -> Frame:
@@ -514,12 +552,9 @@ class Take:
         """Check every record's checksum; raises KinectError at the first damaged one."""
         if self._records is None:
             raise KinectError("take is closed", path=self.path)
-        size, data, start = self.record_size, self._bytes, self.data_offset
-        stored = self._records["crc"]
-        for i in range(self.frames):
-            offset = start + i * size
-            if zlib.crc32(data[offset:offset + size - 4]) != stored[i]:
-                raise self._error(i, "checksum mismatch")
+        damaged = self._damaged_frames(self.frames)
+        if damaged.size:
+            raise self._damage_error(damaged)
 
     def close(self) -> None:
         """Release the file.  The mapping stays alive while arrays of
@@ -542,6 +577,19 @@ class Take:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def _damaged_frames(self, n: int) -> np.ndarray:
+        """The records among the first ``n`` whose checksum fails (indices)."""
+        size, data, start = self.record_size, self._bytes, self.data_offset
+        stored = self._records["crc"]
+        crc32 = zlib.crc32
+        return np.fromiter((i for i in range(n)
+                            if crc32(data[start + i * size:start + (i + 1) * size - 4])
+                            != stored[i]), dtype=np.int64)
+
+    def _damage_error(self, damaged: np.ndarray) -> KinectError:
+        more = f" ({len(damaged)} damaged frames in all)" if len(damaged) > 1 else ""
+        return self._error(int(damaged[0]), f"checksum mismatch{more}")
+
     def _crc_ok(self, i: int) -> bool:
         offset = self.data_offset + i * self.record_size
         crc = zlib.crc32(self._bytes[offset:offset + self.record_size - 4])
@@ -551,7 +599,7 @@ class Take:
         return KinectError(message, path=self.path,
                            where=f"offset {self.data_offset + i * self.record_size} (frame {i})")
 
-    def _map_records(self, f, size: int, dtype: np.dtype) -> None:
+    def _map_records(self, f, size: int, dtype: np.dtype, damaged: str) -> None:
         """Map the complete records, find the torn tail, build the motion."""
         n = (size - self.data_offset) // self.record_size
         self._map = mmap.mmap(f.fileno(), self.data_offset + n * self.record_size,
@@ -580,16 +628,45 @@ class Take:
                                             f"is damaged, not cut off")
         self.frames = good
         self.dropped_bytes = size - (self.data_offset + good * self.record_size)
-        self._build_motion(records[:good])
+        kept = np.arange(good)
+        if damaged != "keep":
+            bad = self._damaged_frames(good)
+            if bad.size and damaged == "refuse":
+                raise self._damage_error(bad)
+            self.skipped_frames = bad
+            if bad.size:
+                kept = np.setdiff1d(kept, bad)
+        self._build_motion(records[:good] if len(kept) == good else records[kept], kept)
 
-    def _build_motion(self, records: np.ndarray) -> None:
+    def _build_motion(self, records: np.ndarray, kept: np.ndarray) -> None:
+        """The motion of ``records``, the file's records ``kept`` (indices), after
+        checking their clock and values (module docstring)."""
         h = self.header
         times_s = records["time_s"]
-        back = np.flatnonzero(np.diff(times_s) < 0)
-        if back.size:
-            i = int(back[0]) + 1
-            damaged = not (self._crc_ok(i - 1) and self._crc_ok(i))
-            raise self._error(i, "checksum mismatch" if damaged else "time goes back")
+
+        def check(problem: tuple[int, str] | None) -> None:
+            if problem is None:
+                return
+            k, message = problem
+            i = int(kept[k])
+            # A value broken by damage is reported as the damage it is.
+            around = [int(kept[k - 1])] if k and message.startswith("time") else []
+            if not all(self._crc_ok(j) for j in (*around, i)):
+                message = "checksum mismatch"
+            raise self._error(i, message)
+
+        check(limits.clock_problem(times_s, median=False))
+        far = limits.far_position(records["positions_m"])
+        if far is not None:
+            (k, body, joint), distance = far
+            check((k, f"body slot {body + 1}, joint {self.joint_set.names[joint]}: "
+                      f"{limits.far_message(distance)}"))
+        state = limits.bad_state(records["states"])
+        if state is not None:
+            k, body, joint = state
+            check((k, f"body slot {body + 1}, joint {self.joint_set.names[joint]}: tracking "
+                      f"state {records['states'][k, body, joint]} is not 0, 1 or 2"))
+        self.gaps = limits.clock_gaps(times_s)
         arrays = {name: records[name] for name in _OPTIONAL_ARRAYS if name in records.dtype.names}
         values = {name: records["values"][:, k] for k, name in enumerate(h["frame_values"])}
         gravity = None if h["gravity"] is None else np.asarray(h["gravity"], dtype=np.float32)
@@ -598,20 +675,30 @@ class Take:
                              frame_values=values, meta={**h["meta"], "format": "ktake"}, **arrays)
 
 
-def open_take(path: str | os.PathLike) -> Take:
+DAMAGED = ("keep", "refuse", "skip")
+
+
+def open_take(path: str | os.PathLike, *, damaged: str = "keep") -> Take:
     """Open a take file for reading; see :class:`Take`.
 
     A take cut off while being written opens with every complete frame.  A
     damaged or foreign file raises KinectError naming the file and the offset.
+    ``damaged`` says what becomes of frames whose checksum fails: ``"keep"``
+    them in ``motion`` as the damage left them (for a caller that checks with
+    :meth:`Take.verify`, such as ``info``), ``"refuse"`` the take (KinectError
+    naming the first such frame and its offset; every checksum is checked),
+    or ``"skip"`` them (left out of ``motion``, listed in ``skipped_frames``).
     """
     path = os.fspath(path)
+    if damaged not in DAMAGED:
+        raise ValueError(f"damaged must be one of {DAMAGED}, got {damaged!r}")
     with _open_to_read(path) as f:
         try:
             size = os.fstat(f.fileno()).st_size
             header, data_offset = _read_header(path, f, size)
             joint_set, dtype = _check_header(path, header)
             take = Take(path, header, joint_set, data_offset, dtype)
-            take._map_records(f, size, dtype)
+            take._map_records(f, size, dtype, damaged)
         except OSError as exc:
             raise KinectError(f"cannot read: {exc.strerror}", path=path) from None
     return take
@@ -673,10 +760,11 @@ def update_meta(path: str | os.PathLike, **changes) -> None:
 
 
 def _open_to_read(path: str):
+    """The take's file, open to read: a regular file only (:func:`convert.fileio.open_input`)."""
     try:
-        return open(path, "rb")
-    except OSError as exc:
-        raise KinectError(f"cannot open: {exc.strerror}", path=path) from None
+        return open_input(path)
+    except ConvertError as exc:
+        raise KinectError(exc.message, path=path) from None
 
 
 def _read_header(path: str, f, size: int) -> tuple[dict, int]:
@@ -755,7 +843,7 @@ def _check_header(path: str, header) -> tuple[JointSet, np.dtype]:
                                               for k in _OPTIONAL_ARRAYS))
     get("gravity", (list, type(None)), lambda v: v is None or (
         len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)))
-    get("fps_nominal", (int, float), lambda v: math.isfinite(v) and v > 0)
+    get("fps_nominal", (int, float), lambda v: limits.fps_problem(v) is None)
     names = get("frame_values", list, lambda v: all(isinstance(x, str) for x in v)
                 and len(set(v)) == len(v))
     get("meta", dict)

@@ -358,9 +358,9 @@ def test_bad_arguments(tmp_path):
     path.write_text(UT_LINE)
     with pytest.raises(KinectError, match="unknown format 'bvh'"):
         read_dataset(path, fmt="bvh")
-    with pytest.raises(KinectError, match="fps_in must be a positive number"):
+    with pytest.raises(KinectError, match="fps_in: frame rate 0 fps is outside"):
         read_dataset(path, fps_in=0)
-    with pytest.raises(KinectError, match="cannot read"):
+    with pytest.raises(KinectError, match="cannot open"):
         read_dataset(tmp_path / "missing.txt")
 
 
@@ -391,7 +391,9 @@ coordinates = st.floats(1e-3, 3.0) | st.floats(-3.0, -1e-3)
 def test_labanotation_round_trip(tmp_path_factory, data, frames):
     positions = data.draw(arrays(np.float64, (frames, 25, 3), elements=coordinates))
     states = data.draw(arrays(np.int64, (frames, 25), elements=st.integers(0, 2)))
-    steps = data.draw(arrays(np.int64, frames - 1, elements=st.integers(0, 10_000_000)))
+    # Repeated stamps, or steps of 0.1 ms to 1 s (convert.limits' bounds on a frame time).
+    steps = data.draw(arrays(np.int64, frames - 1,
+                             elements=st.just(0) | st.integers(1000, 10_000_000)))
     stamps = 31_867_373_716 + np.cumsum([0, *steps])
     path = tmp_path_factory.mktemp("laban") / "take.csv"
     path.write_text("".join(

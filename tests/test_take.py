@@ -186,10 +186,15 @@ def motions(draw):
     bodies = draw(st.integers(1, 3))
     j = len(joint_set)
     f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
-    positions = draw(hnp.arrays(np.float32, (frames, bodies, j, 3), elements=f32))
-    states = draw(hnp.arrays(np.int8, (frames, bodies, j)))
+    # Positions within 20 m of the sensor (|x|, |y|, |z| <= 11), states 0..2 and
+    # jumps of at most an hour: the bounds of convert.limits, which takes keep.
+    coordinate = st.floats(-11, 11, width=32) | st.just(np.float32(np.nan))
+    positions = draw(hnp.arrays(np.float32, (frames, bodies, j, 3), elements=coordinate))
+    states = draw(hnp.arrays(np.int8, (frames, bodies, j), elements=st.integers(0, 2)))
     body_ids = draw(hnp.arrays(np.uint64, (frames, bodies)))
-    times = np.sort(draw(hnp.arrays(np.float64, frames, elements=st.floats(-1e9, 1e9))))
+    start = draw(st.floats(-1e9, 1e9))
+    steps = draw(hnp.arrays(np.float64, frames, elements=st.floats(0, 3600)))
+    times = start + np.cumsum(steps)
     arrays = {}
     for name in OPTIONAL:
         if draw(st.booleans()):
@@ -237,8 +242,10 @@ def frame_lists(draw):
                 shape = (4,) if name == "floor_plane" else (b, j, 4)
                 arrays[name] = draw(hnp.arrays(np.float32, shape))
         frames.append(Frame(
-            index=100 + i, time_s=float(i), positions_m=draw(hnp.arrays(np.float32, (b, j, 3))),
-            states=draw(hnp.arrays(np.int8, (b, j))), body_ids=draw(hnp.arrays(np.uint64, b)),
+            index=100 + i, time_s=float(i),
+            positions_m=draw(hnp.arrays(np.float32, (b, j, 3), elements=st.floats(-11, 11, width=32))),
+            states=draw(hnp.arrays(np.int8, (b, j), elements=st.integers(0, 2))),
+            body_ids=draw(hnp.arrays(np.uint64, b)),
             values={n: draw(st.floats()) for n in names if draw(st.booleans())}, **arrays))
     return joint_set, max_bodies, options, names, frames
 
@@ -744,7 +751,7 @@ def test_time_going_back_is_an_error(tmp_path):
     path = tmp_path / "take.ktake"
     write_take(path, make_motion(frames=4))
     rewrite_record(path, 2, time_s=0.0)
-    with pytest.raises(KinectError, match=r"\(frame 2\): time goes back") as excinfo:
+    with pytest.raises(KinectError, match=r"\(frame 2\): time 0.000000 s goes back") as excinfo:
         open_take(path)
     one_line_error(excinfo, path)
 

@@ -1,0 +1,232 @@
+"""Issue 13: the dataset readers and take files against broken and hostile files.
+
+Each test names the reproduction of ../shared/repro-hostile/README.md it pins.
+Every error is one line naming the file; nothing damaged passes as good.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from convert import limits
+from convert.motion import Motion
+from convert.skeleton import KINECT_V1
+from kinect.datasets import read_dataset
+from kinect.errors import KinectError
+from kinect.recordings import open_recording
+from kinect.take import TakeWriter, open_take, write_take
+from tests.test_take import rewrite_record
+
+REPRO = Path(__file__).resolve().parents[2] / "shared" / "repro-hostile"
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def repro(name: str) -> Path:
+    path = REPRO / name
+    if not path.is_file():
+        pytest.skip(f"reproduction {name} not found in {REPRO}")
+    return path
+
+
+def data(name: str) -> Path:
+    path = DATA / name
+    if not path.is_file():
+        pytest.skip(f"dataset file {name} not found in {DATA}")
+    return path
+
+
+def one_line_error(excinfo, path) -> str:
+    text = str(excinfo.value)
+    assert "\n" not in text and "\r" not in text
+    assert str(path) in text
+    return text
+
+
+# -- takes: R03, R04, R18, R21 -----------------------------------------------------------------
+
+def test_r03_nan_time_with_valid_checksum_is_located():
+    path = repro("r03_time_nan.ktake")
+    with pytest.raises(KinectError, match=r"\(frame 89\): time nan is not a finite number") as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+def test_r03_absurd_nominal_rate_is_refused():
+    path = repro("r03_fps_1e-300.ktake")
+    with pytest.raises(KinectError, match="fps_nominal.*1e-300") as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+def test_writer_refuses_a_rate_the_reader_would_refuse(tmp_path):
+    for fps in (1e-300, 0.01, 1e5, float("nan")):
+        with pytest.raises(KinectError, match="fps_nominal"):
+            TakeWriter(tmp_path / "t.ktake", KINECT_V1, fps_nominal=fps)
+    assert not (tmp_path / "t.ktake").exists()
+
+
+def test_r04_damaged_frame_is_refused_naming_frame_and_offset():
+    path = repro("r04_damaged_frame6.ktake")
+    with pytest.raises(KinectError, match=r"offset 7552 \(frame 6\): checksum mismatch") as e:
+        open_recording(path)
+    one_line_error(e, path)
+    with pytest.raises(KinectError, match=r"\(frame 6\): checksum mismatch"):
+        open_take(path, damaged="refuse")
+    # The file level still opens it, for info to say what is wrong.
+    with open_take(path) as take:
+        assert take.frames == 90
+
+
+def test_r04_skip_damaged_leaves_the_frame_out_and_says_so(tmp_path):
+    path = repro("r04_damaged_frame6.ktake")
+    lines = []
+    motion = open_recording(path, skip_damaged=True, report=lines.append)
+    assert motion.n_frames == 89 and motion.meta["damaged_frames_skipped"] == 1
+    assert len(lines) == 1 and str(path) in lines[0] and "frame 6 at offset 7552" in lines[0]
+    with open_take(path) as take:
+        whole = take.motion
+        assert not np.isin(whole.times_s[6], motion.times_s)
+        np.testing.assert_array_equal(motion.times_s, np.delete(whole.times_s, 6))
+    # A copy has a gap where the damaged frame was, with fresh checksums for good frames only.
+    copy = tmp_path / "copy.ktake"
+    write_take(copy, motion)
+    with open_take(copy, damaged="refuse") as take:
+        assert take.frames == 89
+        assert take.motion.meta["damaged_frames_skipped"] == 1
+        np.testing.assert_array_equal(take.motion.times_s, motion.times_s)
+
+
+def test_r18_far_position_in_a_take_names_file_frame_and_joint():
+    path = repro("r18_pos_1e38.ktake")
+    with pytest.raises(KinectError, match=r"\(frame 43\): body slot 1, joint \w+: position "
+                                          r".* beyond 20 m") as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+def _motion(positions_m=None, states=None, times_s=None, frames=4):
+    p = np.zeros((frames, 1, len(KINECT_V1), 3), np.float32) + 1 if positions_m is None \
+        else positions_m
+    return Motion(KINECT_V1, p, np.full(p.shape[:3], 2, np.int8) if states is None else states,
+                  np.arange(frames) / 30.0 if times_s is None else times_s,
+                  np.ones((frames, 1), np.uint64))
+
+
+def test_r21_take_writer_refuses_far_positions_and_bad_states(tmp_path):
+    far = _motion()
+    far.positions_m[2, 0, 5] = (0, 0, 25)
+    with pytest.raises(KinectError, match=r"frame 2: body slot 1, joint \w+: position 25 m"):
+        write_take(tmp_path / "far.ktake", far)
+    for state in (7, -1):
+        bad = _motion()
+        bad.states[1, 0, 3] = state
+        with pytest.raises(KinectError, match=f"frame 1: .*tracking state {state} is not 0, 1 or 2"):
+            write_take(tmp_path / f"s{state}.ktake", bad)
+    assert not list(tmp_path.glob("*.ktake.*"))
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("states", 7, r"joint \w+: tracking state 7 is not 0, 1 or 2"),
+    ("states", -1, r"joint \w+: tracking state -1 is not 0, 1 or 2"),
+    ("positions_m", 1e20, r"joint \w+: position .* beyond 20 m"),
+    ("positions_m", np.inf, r"joint \w+: a coordinate is not a finite number"),
+])
+def test_r21_take_with_values_out_of_bounds_is_refused(tmp_path, field, value, message):
+    path = tmp_path / "t.ktake"
+    write_take(path, _motion())
+    rewrite_record(path, 1, **{field: value})
+    with pytest.raises(KinectError, match=r"\(frame 1\): body slot 1, " + message) as e:
+        open_recording(path)
+    one_line_error(e, path)
+    # Flipped by damage rather than written so, the same value is a checksum mismatch.
+    damaged = tmp_path / "d.ktake"
+    write_take(damaged, _motion())
+    with open_take(damaged) as take:
+        at = take.data_offset + take.record_size + take._records.dtype.fields["states"][1]
+    raw = bytearray(damaged.read_bytes())
+    raw[at] = 7
+    damaged.write_bytes(bytes(raw))
+    with pytest.raises(KinectError, match=r"\(frame 1\): checksum mismatch"):
+        open_recording(damaged)
+
+
+def test_take_clock_jump_over_an_hour_is_refused(tmp_path):
+    times = np.array([0, 1 / 30, 2 / 30, 4000.0])
+    with pytest.raises(KinectError, match="frame 3"):
+        write_take(tmp_path / "t.ktake", _motion(times_s=times))
+
+
+def test_take_gap_is_reported_not_refused(tmp_path):
+    path = tmp_path / "gap.ktake"
+    times = np.concatenate([np.arange(10) / 30.0, 100 + np.arange(10) / 30.0])
+    write_take(path, _motion(times_s=times, frames=20))
+    lines = []
+    motion = open_recording(path, report=lines.append)
+    assert motion.n_frames == 20
+    assert len(lines) == 1 and "1 gap" in lines[0] and "before frame 10" in lines[0]
+
+
+# -- file kinds: R05, R06 ----------------------------------------------------------------------
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs on this system")
+@pytest.mark.parametrize("fmt", [None, "ktake", "utkinect"])
+def test_r05_fifo_is_one_line_without_blocking(tmp_path, fmt):
+    path = tmp_path / "x.ktake"
+    os.mkfifo(path)
+    with pytest.raises(KinectError, match="FIFO") as e:
+        open_recording(path, fmt=fmt)
+    one_line_error(e, path)
+    with pytest.raises(KinectError, match="FIFO"):
+        open_take(path)
+    with pytest.raises(KinectError, match="FIFO"):
+        read_dataset(path)
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
+def test_r06_symlink_to_a_device_is_refused(tmp_path):
+    path = tmp_path / "z.txt"
+    path.symlink_to("/dev/zero")
+    for read in (open_recording, open_take, read_dataset):
+        with pytest.raises(KinectError, match="device") as e:
+            read(path)
+        one_line_error(e, path)
+
+
+def test_folder_is_one_line(tmp_path):
+    for read in (open_recording, open_take, read_dataset):
+        with pytest.raises(KinectError, match="folder") as e:
+            read(tmp_path)
+        one_line_error(e, tmp_path)
+
+
+def test_limits_clock_rules():
+    assert limits.clock_problem(np.arange(5) / 30.0) is None
+    assert limits.clock_problem(np.array([0, 1, np.nan]))[0] == 2
+    assert limits.clock_problem(np.array([0, 1, 0.5]))[0] == 2
+    assert limits.clock_problem(np.array([0, 1, 1e9]))[0] == 2
+    assert "median" in limits.clock_problem(np.arange(5) * 1e-9)[1]
+    assert limits.clock_problem(np.arange(5) * 1e-9, median=False) is None
+    np.testing.assert_array_equal(limits.clock_gaps(np.array([0, .1, .2, 500, 500.1])), [3])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert limits.far_position(np.array([[[1e308, 1e308, 0]]]))[0] == (0, 0)
+        assert limits.far_position(np.array([[[np.nan, 0, 0], [1, 2, 3]]])) is None
+
+
+def test_demo_take_passes_every_bound():
+    path = Path(__file__).resolve().parents[1] / "resources" / "demo_salsa.ktake"
+    if not path.is_file():
+        pytest.skip("resources/demo_salsa.ktake not found")
+    lines = []
+    motion = open_recording(path, report=lines.append)
+    assert motion.n_frames > 0 and not lines
+
+
+def test_healthy_repro_take_opens():
+    path = repro("r_demo3s.ktake")
+    assert open_recording(path).n_frames == 90
