@@ -24,6 +24,8 @@ is; the caller raises its own layer's error with the file and the place.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 MIN_FRAME_TIME_S = 1e-4
@@ -124,7 +126,8 @@ def far_position(positions_m: np.ndarray) -> tuple[tuple[int, ...], float] | Non
             bad = np.argwhere(~missing & ~(distance <= MAX_DISTANCE_M))
             if bad.size:
                 where = tuple(int(k) for k in bad[0])
-                return (start + where[0], *where[1:]), float(distance[where])
+                # hypot does not overflow where the sum of squares does (1e308).
+                return (start + where[0], *where[1:]), math.hypot(*chunk[where])
     return None
 
 

@@ -230,3 +230,85 @@ def test_demo_take_passes_every_bound():
 def test_healthy_repro_take_opens():
     path = repro("r_demo3s.ktake")
     assert open_recording(path).n_frames == 90
+
+
+# -- dataset files: R02, R08, R11, R21 ---------------------------------------------------------
+
+def test_r02_frame_index_jump_is_located():
+    path = repro("r02_utk_index_jump.txt")
+    with pytest.raises(KinectError, match=r":560: time jumps .* more than 3600 s") as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+@pytest.mark.parametrize("name, message", [
+    ("r11_utk_1e308.txt", r":6: joint HipCenter: position 1\.4e\+308 m from the sensor"),
+    ("r11_keraal_quat_1e308.txt", r":6: joint 1: quaternion norm inf is not 1"),
+])
+def test_r11_huge_numbers_are_located_without_numpy_warnings(name, message):
+    path = repro(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(KinectError, match=message) as e:
+            open_recording(path)
+    one_line_error(e, path)
+
+
+def _utk_lines(path: Path, n: int = 40) -> list[str]:
+    return path.read_text().splitlines()[:n]
+
+
+@pytest.mark.parametrize("token, message", [
+    ("1_000", r"'_' is not part of a number"),
+    ("１２", r"'１' is not part of a number"),
+    ("1e20", r"position 1e\+20 m from the sensor, beyond 20 m"),
+    ("25", r"position 25.* m from the sensor, beyond 20 m"),
+    ("inf", r"'inf' is not a finite number"),
+    ("nan", r"'nan' is not a finite number"),
+    ("1e308", r"position 1e\+308 m"),
+])
+def test_r21_odd_numbers_are_one_rule_in_every_text_reader(tmp_path, token, message):
+    utk = data("utkinect-action3d/joints_s01_e01.txt") if (
+        DATA / "utkinect-action3d/joints_s01_e01.txt").is_file() else None
+    msr = data("msr-action3d/a01_s01_e01_skeleton3D.txt")
+    cases = []
+    if utk is not None:
+        lines = _utk_lines(utk)
+        fields = lines[10].split()
+        fields[2] = token
+        lines[10] = " ".join(fields)
+        cases.append(("utk.txt", lines, 11))
+    lines = msr.read_text().splitlines()[:200]
+    fields = lines[30].split()
+    fields[1] = token
+    lines[30] = " ".join(fields)
+    cases.append(("msr.txt", lines, 31))
+    for name, lines, line in cases:
+        path = tmp_path / name
+        path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(KinectError, match=message) as e:
+                open_recording(path)
+        assert f"{path}:{line}:" in one_line_error(e, path)
+
+
+def test_r08_byte_order_mark_is_accepted(tmp_path):
+    source = data("msrc-12/P1_1_1_p06.csv")
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + source.read_bytes())
+    assert open_recording(path).n_frames == open_recording(source).n_frames
+
+
+def test_dataset_gap_is_reported(tmp_path):
+    source = data("msrc-12/P1_1_1_p06.csv")
+    lines = source.read_text().splitlines()
+    fields = [line.split() for line in lines]
+    for row in fields[500:]:
+        row[0] = str(int(row[0]) + 120_000_000)  # two minutes later
+    path = tmp_path / "gap.csv"
+    path.write_text("\n".join(" ".join(row) for row in fields) + "\n")
+    found = []
+    motion = open_recording(path, report=found.append)
+    assert motion.n_frames == len(lines)
+    assert any("1 gap" in line and "before frame 500" in line for line in found)
