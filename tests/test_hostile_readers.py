@@ -242,7 +242,7 @@ def test_r02_frame_index_jump_is_located():
 
 
 @pytest.mark.parametrize("name, message", [
-    ("r11_utk_1e308.txt", r":6: joint HipCenter: position 1\.4e\+308 m from the sensor"),
+    ("r11_utk_1e308.txt", r":6: joint HipCenter: position 1e\+308 m from the sensor"),
     ("r11_keraal_quat_1e308.txt", r":6: joint 1: quaternion norm inf is not 1"),
 ])
 def test_r11_huge_numbers_are_located_without_numpy_warnings(name, message):
