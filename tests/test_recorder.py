@@ -15,7 +15,7 @@ from kinect.recordings import open_recording
 from kinect.replay import LOOP_GAP_S, ReplaySource
 from kinect.source import SourceState
 from kinect.take import TakeWriter, open_take
-from tests.test_replay import FPS, Burst, make_motion
+from tests.test_replay import FPS, X_PER_FRAME, Burst, make_motion
 
 
 LIVE_META = {"sensor": "fake sensor", "start_time": "2020-01-01T00:00:00+00:00"}
@@ -58,7 +58,7 @@ def test_a_replay_recorded_onto_a_stalled_disk_keeps_every_frame(tmp_path, stall
     assert recorder.dropped == source.status.frames_dropped == 0
     with open_take(tmp_path / "copy.ktake") as take:
         assert take.frames == 300
-        np.testing.assert_array_equal(take.motion.positions_m[:, 0, 0, 0], np.arange(300))
+        np.testing.assert_array_equal(take.motion.positions_m[:, 0, 0, 0] * X_PER_FRAME, np.arange(300))
 
 
 def test_a_live_source_recorded_onto_a_stalled_disk_drops_and_counts(tmp_path, stalled_disk):

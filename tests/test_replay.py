@@ -29,10 +29,14 @@ ONE_JOINT = JointSet.custom("one_joint", ["Root"], [-1])
 FPS = 30.0
 
 
+X_PER_FRAME = 64
+
+
 def make_motion(n_frames: int, times_s=None) -> Motion:
-    """One body, one joint; the x coordinate is the frame index."""
+    """One body, one joint; the x coordinate is the frame index in 1/64 m (exact in
+    float32, and within the 20 m a take accepts for 1,280 frames)."""
     p = np.zeros((n_frames, 1, 3), np.float32)
-    p[:, 0, 0] = np.arange(n_frames)
+    p[:, 0, 0] = np.arange(n_frames) / X_PER_FRAME
     return Motion.from_positions(ONE_JOINT, p, times_s, fps_nominal=FPS)
 
 
@@ -451,7 +455,7 @@ def test_frames_are_read_only_views_with_the_motion_index_and_time():
     for i, frame in enumerate(recorder.frames):
         assert frame.index == i
         assert frame.time_s == motion.times_s[i]
-        assert frame.positions_m[0, 0, 0] == i
+        assert frame.positions_m[0, 0, 0] * X_PER_FRAME == i
         assert not frame.positions_m.flags.writeable
         assert not frame.states.flags.writeable
         assert np.shares_memory(frame.positions_m, motion.positions_m)
