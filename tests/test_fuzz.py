@@ -27,10 +27,7 @@ SEED = int(os.environ.get("DANCECAP_FUZZ_SEED", "13"))
 # text of the failure line: such a failure is left out of the assertion, and reported as an
 # expected failure, only while it is listed here; listing one is the lead's call
 # (/work/notes/fuzz_findings.md has each one's reproduction).
-KNOWN_OPEN: dict[str, tuple[str, ...]] = {
-    # the MSR Action3D reader accepts a coordinate of 1e9 m; the BVH written fails check
-    "msr_action3d": ("beyond the 20 m of a bone",),
-}
+KNOWN_OPEN: dict[str, tuple[str, ...]] = {}
 
 
 @pytest.mark.parametrize("fmt", fuzz_corpus.FORMATS)
