@@ -70,6 +70,7 @@ import numpy as np
 
 from convert.errors import ConvertError, OutputExists, located
 from convert.fileio import atomic_write, read_input
+from convert.limits import MAX_FRAME_TIME_S, MIN_FRAME_TIME_S
 from convert.motion import TRACKED, Motion
 from convert.parallel import thread_imap
 from convert.rig import Rig, units_for_ratio
@@ -89,9 +90,6 @@ _BOM = b"\xef\xbb\xbf"
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _COUNT = re.compile(r"[0-9]+\Z")
 
-# The seconds per frame a file may state (10 kHz down to one frame in 10 s).
-MIN_FRAME_TIME_S = 1e-4
-MAX_FRAME_TIME_S = 10.0
 # Values no skeleton has, in metres once the file's unit is known: a bone
 # (a joint's OFFSET from its parent, an End Site) longer than MAX_BONE_M, or a
 # position (a root's OFFSET, a position channel) further than MAX_POSITION_M

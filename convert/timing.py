@@ -51,6 +51,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from convert.errors import ConvertError
+from convert.limits import MAX_FRAME_TIME_S, MIN_FRAME_TIME_S  # noqa: F401 (part of this module's interface)
 from convert.motion import NOT_TRACKED, Motion
 from convert.rotations import quat_valid
 from convert.skeleton import JointSet
@@ -68,11 +69,6 @@ _OBSERVED, _INTERPOLATED, _HELD = 0, 1, 2
 MAX_GAP_S = 0.5
 """The longest gap (seconds) filled by interpolation; longer ones are held and reported.
 Cleanup's gap filling (:mod:`convert.cleanup.smooth`) uses the same limit."""
-
-MIN_FRAME_TIME_S = 1e-4
-MAX_FRAME_TIME_S = 10.0
-"""The nominal frame times a recording may state (10 kHz down to one frame in 10 s);
-anything else is a damaged or hostile file, never a grid to allocate."""
 
 MAX_CLOCK_JUMP_S = 3600.0
 # How much longer than its frames at its nominal rate a recording's times may
