@@ -535,7 +535,10 @@ def test_the_live_view_is_smoothed_for_display_only(qtbot, window, settings):
     settings.live_filter = True
     record(qtbot, window, frames=20)
     qtbot.waitUntil(lambda: len(drawn) >= 20, timeout=5000)
-    raw_frame = window.controller.latest()[0]
+    # The capture thread goes on: the frame painted is pinned so that it is the one compared.
+    pinned = window.controller.latest()
+    raw_frame = pinned[0]
+    window.controller.latest = lambda: pinned
     # The filter lags a moving dancer a little: what is drawn is not the raw frame.
     window._last_serial = -1
     window._paint_latest()
@@ -553,7 +556,8 @@ def test_the_live_view_is_smoothed_for_display_only(qtbot, window, settings):
     settings.live_filter = False
     window._last_serial = -1
     window._paint_latest()
-    np.testing.assert_array_equal(drawn[-1], window.controller.latest()[0].positions_m)
+    np.testing.assert_array_equal(drawn[-1], raw_frame.positions_m)
+    del window.controller.latest
 
 
 # -- issue 11: the Library pane in the window --------------------------------------------------------
