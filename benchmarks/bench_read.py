@@ -68,10 +68,13 @@ def tiled(fmt: str, minutes: float, folder: Path) -> Path:
 
 
 def measure(path: Path) -> tuple[float, int, int]:
-    tracemalloc.start()
+    """Seconds of a read, then the peak memory of a second one (tracing slows numpy down)."""
     start = time.perf_counter()
     motion = open_recording(path)
     seconds = time.perf_counter() - start
+    del motion
+    tracemalloc.start()
+    motion = open_recording(path)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return seconds, peak, motion.n_frames
