@@ -3,6 +3,7 @@
 Each format's file is made by tiling a real recording from ../shared/data (its
 clock continued, so the tiled file is valid) up to ``--minutes`` (60 by
 default), then read once with :func:`kinect.recordings.open_recording`.
+A take and dancecap's own BVH of the tiled MSRC-12 file are read too.
 Prints the file size, the seconds, the peak traced memory (tracemalloc) and
 that peak as a multiple of the file size; the target (issue 13) is at most
 3x the size and 2 s for an hour.
@@ -21,6 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from convert.pipeline import convert_to_bvh_files  # noqa: E402
 from kinect.recordings import open_recording  # noqa: E402
 from kinect.take import write_take  # noqa: E402
 
@@ -83,7 +85,7 @@ def measure(path: Path) -> tuple[float, int, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0)
-    parser.add_argument("--formats", default=",".join([*SOURCES, "ktake"]))
+    parser.add_argument("--formats", default=",".join([*SOURCES, "ktake", "bvh"]))
     args = parser.parse_args()
     print(f"{'format':14} {'MB':>8} {'frames':>8} {'s':>7} {'peak MB':>8} {'x size':>7}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -93,6 +95,10 @@ def main() -> None:
                 motion = open_recording(tiled("msrc12", args.minutes, folder))
                 path = folder / "t.ktake"
                 write_take(path, motion)
+            elif fmt == "bvh":  # dancecap's own BVH of the same recording
+                motion = open_recording(tiled("msrc12", args.minutes, folder))
+                (converted,) = convert_to_bvh_files(motion, folder, name="t", clean=False)
+                path = Path(converted.path)
             else:
                 if not (DATA / SOURCES[fmt][0]).is_file():
                     print(f"{fmt:14} skipped: {SOURCES[fmt][0]} not in {DATA}")

@@ -259,6 +259,9 @@ def joint_rotations(bvh: Bvh, joint: int) -> np.ndarray | None:
     return c_euler_to_quat(bvh.motion[:, columns].T, order)
 
 
+_FK_CHUNK_FRAMES = 8192
+
+
 def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:
     """One-body :class:`Motion` of the BVH's joints (not its End Sites).
 
@@ -270,9 +273,13 @@ def bvh_to_motion(bvh: Bvh, *, scale: float = 1.0) -> Motion:
     if not bvh.frame_time_s > 0:
         raise ConvertError(f"Frame Time must be positive to make a motion, got {bvh.frame_time_s}",
                            path=bvh.path)
-    positions, _ = forward_kinematics(bvh)
-    positions_m = (positions * scale).astype(np.float32)[:, None]
     frames = bvh.n_frames
+    positions_m = np.empty((frames, 1, bvh.skeleton.n_joints, 3), dtype=np.float32)
+    # A chunk of frames at a time: forward kinematics' float64 temporaries stay small.
+    for start in range(0, frames, _FK_CHUNK_FRAMES):
+        stop = min(start + _FK_CHUNK_FRAMES, frames)
+        positions, _ = forward_kinematics(replace(bvh, motion=bvh.motion[start:stop]))
+        positions_m[start:stop, 0] = positions * scale
     return Motion.from_positions(
         bvh.skeleton.joint_set(), positions_m,
         np.arange(frames, dtype=np.float64) * bvh.frame_time_s,
@@ -592,8 +599,7 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
                            f"{len(data)} bytes can hold")
     frame_time_s = _frame_time_line(tokens)
     motion_line = tokens.line + 1
-    block = data[tokens.offset:]
-    motion = _motion(block, frames, n_channels, motion_line, path, strict, report)
+    motion = _motion(data, tokens.offset, frames, n_channels, motion_line, path, strict, report)
 
     end_array = np.full((len(names), 3), np.nan)
     for j, offset in end_sites.items():
@@ -610,12 +616,12 @@ def _parse(data: bytes, path: str | None, strict: bool = True, report: Report | 
     else:
         with np.errstate(over="ignore", invalid="ignore"):
             found = BvhUnits(units, BVH_UNITS[units], skeleton_span(bvh))
-    _check_values(bvh, found, offset_lines, end_lines, block, motion_line)
+    _check_values(bvh, found, offset_lines, end_lines, data, tokens.offset, motion_line)
     return replace(bvh, units=found)
 
 
 def _check_values(bvh: Bvh, units: BvhUnits, offset_lines: list[int], end_lines: dict[int, int],
-                  block: bytes, first_line: int) -> None:
+                  data: bytes, start: int, first_line: int) -> None:
     """ConvertError at the first OFFSET or channel value no skeleton has, in ``units``.
 
     Bones within :data:`MAX_BONE_M` and positions within :data:`MAX_POSITION_M`
@@ -649,13 +655,13 @@ def _check_values(bvh: Bvh, units: BvhUnits, offset_lines: list[int], end_lines:
         columns = np.sort(sk.channel_index[:, slots][has[:, slots]])
         if not columns.size:
             continue
-        values = bvh.motion[:, columns]
-        if np.abs(values).max() <= bound:
+        far = _first_beyond(bvh.motion, columns, bound)
+        if far is None:
             continue
-        frame, k = (int(i) for i in np.argwhere(np.abs(values) > bound)[0])
+        frame, k = far
         column = int(columns[k])
         joint, slot = (int(i) for i in np.argwhere(sk.channel_index == column)[0])
-        value = float(values[frame, k])
+        value = float(bvh.motion[frame, column])
         if unit == "length":
             why = (f"{abs(value) * units.metres_per_unit:.3g} m {read_as}, beyond the "
                    f"{MAX_POSITION_M:g} m any dancer is from the origin")
@@ -663,7 +669,22 @@ def _check_values(bvh: Bvh, units: BvhUnits, offset_lines: list[int], end_lines:
             why = f"beyond the {MAX_ANGLE_DEG:g} degrees any rotation channel holds"
         raise ConvertError(f"value {column} (joint {sk.names[joint]!r} {CHANNEL_NAMES[slot]}): "
                            f"{value:g} is {why}", path=path,
-                           line=_frame_line(block, first_line, frame), where=f"frame {frame}")
+                           line=_frame_line(data[start:], first_line, frame),
+                           where=f"frame {frame}")
+
+
+def _first_beyond(motion: np.ndarray, columns: np.ndarray, bound: float,
+                  chunk_frames: int = 8192) -> tuple[int, int] | None:
+    """(frame, index into ``columns``) of the first value beyond ``bound`` in magnitude, or None.
+
+    Looked at a chunk of frames at a time: an hour's motion needs no copy of itself.
+    """
+    for start in range(0, len(motion), chunk_frames):
+        values = np.abs(motion[start:start + chunk_frames, columns])
+        if values.max() > bound:
+            frame, k = (int(i) for i in np.argwhere(values > bound)[0])
+            return start + frame, k
+    return None
 
 
 def _frame_line(block: bytes, first_line: int, frame: int) -> int:
@@ -741,22 +762,24 @@ def _frame_time_line(tokens: _Tokens) -> float:
     return seconds
 
 
-def _motion(block: bytes, frames: int, channels: int, first_line: int, path: str | None,
-            strict: bool = True, report: Report | None = None) -> np.ndarray:
-    """The motion block as (frames, channels) float64, validated.
+def _motion(data: bytes, start: int, frames: int, channels: int, first_line: int,
+            path: str | None, strict: bool = True, report: Report | None = None) -> np.ndarray:
+    """The motion block (``data`` from ``start``) as (frames, channels) float64, validated.
 
-    The whole block is converted in one call; only if that fails, or the
-    shape or values are wrong, is it looked at again: a cut-off block is
-    kept up to its last complete frame when not ``strict``; otherwise the
-    block is read line by line to find the first bad line.
+    The block is converted by numpy a chunk of lines at a time into one
+    array; only if that fails, or the shape or values are wrong, is it
+    looked at again: a cut-off block is kept up to its last complete frame
+    when not ``strict``; otherwise the block is read line by line to find
+    the first bad line.
     """
+    values = _rows(data, start, channels, frames)
+    if values is not None and len(values) == frames:
+        return values
+    block = data[start:]  # past here the file is cut short or bad: a copy costs nothing new
     if b"\r" in block:
         block = block.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
     if channels == 0 and not block.strip():
         return np.zeros((frames, 0))
-    values = _rows(block, frames, channels)
-    if values is not None and values.shape == (frames, channels):
-        return values
     if not strict and frames and channels:
         kept = _complete_frames(block, frames, channels, first_line, path, report)
         if kept is not None:
@@ -764,21 +787,42 @@ def _motion(block: bytes, frames: int, channels: int, first_line: int, path: str
     return _motion_by_line(block, frames, channels, first_line, path)
 
 
-def _rows(block: bytes, frames: int, channels: int) -> np.ndarray | None:
-    """The block's rows in one call: (rows, channels) float64, or None if that fails
-    or gives anything but finite rows of ``channels`` values."""
-    if not (frames and channels):
+# Bytes of motion block numpy converts at a time (cut at a line end).
+_CHUNK_BYTES = 1 << 22
+
+
+def _rows(data: bytes, start: int, channels: int, max_rows: int) -> np.ndarray | None:
+    """The rows of ``data[start:]``: (rows <= max_rows, channels) float64, or None if numpy
+    fails on a chunk, or finds rows of another width, values not finite or more rows.
+
+    The array is allocated once, for no more rows than the bytes can hold
+    (a value and a blank each); chunks are converted into it.
+    """
+    if not (channels and max_rows):
         return None
-    try:
-        with warnings.catch_warnings():
-            # An empty block only warns; the caller's shape check rejects it.
-            warnings.simplefilter("ignore", UserWarning)
-            values = np.loadtxt(io.BytesIO(block), dtype=np.float64, comments=None, ndmin=2)
-    except ValueError:
-        return None
-    if values.shape[1:] != (channels,) or not np.isfinite(values).all():
-        return None
-    return values
+    capacity = min(max_rows, (len(data) - start + 1) // (2 * channels))
+    out = np.empty((capacity, channels))
+    row = 0
+    while start < len(data):
+        end = data.find(b"\n", min(start + _CHUNK_BYTES, len(data)))
+        end = len(data) if end < 0 else end + 1
+        chunk = data[start:end]
+        start = end
+        if b"\r" in chunk:
+            chunk = chunk.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        if chunk.isspace():
+            continue
+        try:
+            values = np.loadtxt(io.BytesIO(chunk), dtype=np.float64, comments=None, ndmin=2)
+        except ValueError:
+            return None
+        if values.shape[1] != channels or row + len(values) > capacity:
+            return None
+        if not np.isfinite(values).all():
+            return None
+        out[row:row + len(values)] = values
+        row += len(values)
+    return out[:row]
 
 
 # What is left of a number cut anywhere: a sign, digits, a point, an exponent mark.
@@ -806,7 +850,7 @@ def _complete_frames(block: bytes, frames: int, channels: int, first_line: int,
         end_line = first_line + block.count(b"\n")
     else:
         end_line = first_line + complete.rstrip().count(b"\n")
-    values = _rows(complete, frames, channels) if complete.strip() else np.zeros((0, channels))
+    values = _rows(complete, 0, channels, frames) if complete.strip() else np.zeros((0, channels))
     if values is None or values.shape[0] >= frames:
         return None
     if values.shape[0] == 0:

@@ -154,3 +154,44 @@ def test_vicon_quaternions_are_the_matrix_turned_into_y_up(tmp_path):
     expected = Rotation.from_matrix(R_ZUP_TO_YUP @ Rotation.from_quat(raw[seen]).as_matrix())
     got = Rotation.from_quat(m.orientations_abs[:, 0][seen].astype(np.float64))
     assert np.degrees((expected.inv() * got).magnitude()).max() < 0.01
+
+
+# -- the BVH reader converts its motion block and its forward kinematics in chunks too --------
+
+BVH = DATA / "cmu-bvh-subject131" / "131_01.bvh"
+
+
+@pytest.mark.parametrize("chunk_bytes", [1, 333, 1 << 22])
+def test_bvh_motion_chunks_change_nothing(monkeypatch, chunk_bytes):
+    if not BVH.is_file():
+        pytest.skip(f"{BVH} is not in ../shared/data")
+    from convert import bvh as bvh_module
+
+    whole = bvh_module.read_bvh(BVH)
+    monkeypatch.setattr(bvh_module, "_CHUNK_BYTES", chunk_bytes)
+    monkeypatch.setattr(bvh_module, "_FK_CHUNK_FRAMES", 7)
+    chunked = bvh_module.read_bvh(BVH)
+    assert np.array_equal(chunked.motion, whole.motion)
+    monkeypatch.undo()
+    reference = bvh_module.bvh_to_motion(whole).positions_m
+    monkeypatch.setattr(bvh_module, "_FK_CHUNK_FRAMES", 7)
+    assert np.array_equal(bvh_module.bvh_to_motion(chunked).positions_m, reference)
+
+
+def test_bvh_bad_value_in_a_later_chunk_is_located(tmp_path, monkeypatch):
+    if not BVH.is_file():
+        pytest.skip(f"{BVH} is not in ../shared/data")
+    from convert import bvh as bvh_module
+    from convert.errors import ConvertError
+
+    lines = BVH.read_text().splitlines()
+    motion = next(i for i, line in enumerate(lines) if line.strip() == "MOTION")
+    bad = motion + 3 + 900
+    words = lines[bad].split()
+    words[4] = "x"
+    lines[bad] = " ".join(words)
+    path = tmp_path / "bad.bvh"
+    path.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(bvh_module, "_CHUNK_BYTES", 4096)
+    with pytest.raises(ConvertError, match=rf"bad\.bvh:{bad + 1}: .*value 4: 'x' is not a number"):
+        bvh_module.read_bvh(path)
