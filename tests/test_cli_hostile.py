@@ -330,3 +330,11 @@ def test_control_characters_in_an_error_line_are_escaped(tmp_path):
     line = one_line(err)
     assert "\x1b" not in line and "\r" not in line
     assert "bad\\x1b[2Jname\\x0d.bvh" in line
+
+
+def test_r17_a_title_with_control_characters_is_shown_escaped():
+    rc, out, err = run_cli("info", str(repro("r17_title_escapes.ktake")))
+    assert rc == 0, err
+    title = next(line for line in out.splitlines() if line.startswith("title:"))
+    assert title.startswith("title:        ../../etc/x\\x00\\x0a\\r\\x1b[31mRED")
+    assert not any(c in out for c in "\x00\r\x1b")

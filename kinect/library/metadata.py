@@ -64,6 +64,14 @@ def _text(value, where: str) -> str:
     return value
 
 
+def _escaped(value: str) -> str:
+    """Text another writer put in a take that :func:`_text` refuses, kept readable: control
+    characters written as escapes (``\\x1b``), cut to MAX_TEXT characters."""
+    value = "".join(c if unicodedata.category(c) != "Cc" or c in "\n\t"
+                    else c.encode("unicode_escape").decode("ascii") for c in value.strip())
+    return value[:MAX_TEXT]
+
+
 def _recorded_at(value: str, where: str) -> str:
     value = _text(value, where)
     if value:
@@ -156,7 +164,8 @@ def from_take_meta(meta: dict) -> dict:
             try:
                 md[field] = check_field(field, meta[field])
             except KinectError:
-                pass
+                if field in TEXT_FIELDS and field != "recorded_at" and isinstance(meta[field], str):
+                    md[field] = _escaped(meta[field])
     if not md["recorded_at"] and isinstance(meta.get("start_time"), str):
         try:
             md["recorded_at"] = _recorded_at(meta["start_time"], "start_time")
