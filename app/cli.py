@@ -291,9 +291,9 @@ def cmd_record(args) -> int:
         source = ReplaySource(motion, speed=args.speed, loop=args.seconds is not None)
     video_kind = _video_kind(args.video, source, source_path)
     recorder = Recorder(source, out, meta=meta, max_duration_s=args.seconds)
+    recorder.start()
     interrupted = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: interrupted.set())
-    recorder.start()
     video = None
     if video_kind is not None:
         from kinect.video import VideoRecorder
@@ -301,6 +301,7 @@ def cmd_record(args) -> int:
         video = VideoRecorder(source, out, video_kind)
         video.start()
     source.start()
+    progress = sys.stderr.isatty()
     try:
         last_report = 0.0
         while not recorder.finished.is_set() and not interrupted.is_set():
@@ -309,8 +310,10 @@ def cmd_record(args) -> int:
             if status.state.name not in ("RUNNING", "STARTING", "DISCONNECTED"):
                 break
             now = time.monotonic()
-            if now - last_report >= 0.5:
-                print(f"recorded {recorder.frames_written} frames", file=sys.stderr, flush=True)
+            if progress and now - last_report >= 0.5:
+                # One line rewritten in place; a log or a pipe gets only the summary.
+                print(f"\rrecorded {recorder.frames_written} frames", end="", file=sys.stderr,
+                      flush=True)
                 last_report = now
             recorder.finished.wait(0.05)
     finally:
@@ -320,9 +323,17 @@ def cmd_record(args) -> int:
         if video is not None:
             video.stop(timeout=None)
         signal.signal(signal.SIGINT, previous)
+        if progress:
+            print("\r\033[K", end="", file=sys.stderr, flush=True)
     if video is not None:
         _finish_video(video, out)
     status = source.status
+    if recorder.error is not None:
+        # The error is the one line; what the take kept before it is a warning.
+        if recorder.frames_written:
+            _warn(f"{out}: keeps the {recorder.frames_written} frames "
+                  f"({recorder.recorded_s:.2f} s) recorded before the error")
+        raise recorder.error
     print(f"recorded {recorder.frames_written} frames ({recorder.recorded_s:.2f} s) to {out}, "
           f"{recorder.dropped} dropped" + (" (stopped by Ctrl+C)" if interrupted.is_set() else ""),
           file=sys.stderr)
@@ -331,8 +342,6 @@ def cmd_record(args) -> int:
               "more than a minute behind")
     for warning in recorder.warnings:
         _warn(warning)
-    if recorder.error is not None:
-        raise recorder.error
     if status.state.name == "FAILED":
         raise CliError(f"{source_path}: {status.reason}")
     return EXIT_OK

@@ -34,7 +34,7 @@ from kinect.buffers import FrameQueue
 from kinect.errors import KinectError
 from kinect.library.catalogue import record_written
 from kinect.source import FrameSource
-from kinect.take import TakeWriter
+from kinect.take import TakeWriter, joint_set_problem
 
 
 # The fastest rate a queue is sized for: a file's stated rate is untrusted
@@ -85,6 +85,9 @@ class Recorder:
                               path=self.path)
         if not self.path.parent.is_dir():
             raise KinectError("folder does not exist", path=self.path.parent)
+        problem = joint_set_problem(self.source.joint_set)
+        if problem:
+            raise KinectError(problem, path=self.path)
         self.source.add_consumer(self._queue)
         self._thread.start()
 

@@ -145,6 +145,13 @@ def _layout_json(dtype: np.dtype) -> list:
     return json.loads(json.dumps(dtype.descr))
 
 
+def joint_set_problem(joint_set: JointSet) -> str | None:
+    """Why a take cannot hold ``joint_set``, or None (a recorder asks before it starts)."""
+    if len(joint_set) > MAX_JOINTS:
+        return f"a take holds at most {MAX_JOINTS} joints, the source has {len(joint_set)}"
+    return None
+
+
 def _check_meta(meta: dict, max_bodies: int, path: str) -> None:
     """KinectError unless the meta keys the take format defines are well formed."""
     names = meta.get("body_names")
@@ -213,8 +220,8 @@ class TakeWriter:
         if (not all(isinstance(n, str) for n in self.value_names)
                 or len(set(self.value_names)) != len(self.value_names)):
             raise KinectError("frame_values must be distinct strings", path=self.path)
-        if len(joint_set) > MAX_JOINTS:
-            raise KinectError(f"at most {MAX_JOINTS} joints, got {len(joint_set)}", path=self.path)
+        if joint_set_problem(joint_set):
+            raise KinectError(joint_set_problem(joint_set), path=self.path)
         self.max_bodies = max_bodies = int(max_bodies)
         self.arrays = {"orientations_abs": bool(orientations_abs),
                        "orientations_hier": bool(orientations_hier),

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import pty
+import re
+import select
 import signal
 import subprocess
 import sys
@@ -277,26 +280,47 @@ def test_record_never_overwrites(tmp_path):
 
 
 def test_record_prints_progress_and_ctrl_c_keeps_the_take(tmp_path):
+    # Progress is for a terminal: one line rewritten in place ("\r"); stderr is a pty here.
     out = tmp_path / "live.ktake"
     exe = Path(sys.executable).with_name("dancecap")
+    master, slave = pty.openpty()
     proc = subprocess.Popen([str(exe), "record", "--source", "demo", "--seconds", "60", "-o", str(out)],
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
-    lines = []
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave,
+                            cwd=REPO)
+    os.close(slave)
+    seen = b""
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        lines.append(line)
-        if line.startswith("recorded ") and int(line.split()[1]) >= 45:
+        if select.select([master], [], [], 1.0)[0]:
+            seen += os.read(master, 4096)
+        counts = re.findall(rb"\rrecorded (\d+) frames", seen)
+        if counts and int(counts[-1]) >= 45:
             break
     proc.send_signal(signal.SIGINT)
-    _, rest = proc.communicate(timeout=20)
-    assert proc.returncode == 0, rest
-    progress = [ln for ln in lines if ln.startswith("recorded ")]
-    assert len(progress) >= 3
-    assert "stopped by Ctrl+C" in rest
+    assert proc.wait(timeout=20) == 0
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the child closed its end
+            break
+        if not chunk:
+            break
+        seen += chunk
+    os.close(master)
+    assert len(re.findall(rb"\rrecorded \d+ frames", seen)) >= 3
+    assert b"stopped by Ctrl+C" in seen
     with open_take(out) as take:
         assert take.frames >= 45 and take.dropped_bytes == 0
         take.verify()
+
+
+def test_record_to_a_pipe_prints_only_the_summary(tmp_path):
+    rc, _, err = run_cli("record", "--source", "demo", "--seconds", "1", "--speed", "max", "-o",
+                         str(tmp_path / "x.ktake"))
+    assert rc == 0, err
+    (line,) = err.splitlines()
+    assert line.startswith("recorded 30 frames (") and "x.ktake, 0 dropped" in line
+    assert "\r" not in err
 
 
 def test_main_returns_2_without_traceback(tmp_path, capsys):

@@ -36,6 +36,14 @@ def one_line(err: str) -> str:
     return errors[0]
 
 
+def only_line(err: str) -> str:
+    """The error line of a failed run whose stderr holds nothing else but warnings."""
+    line = one_line(err)
+    others = [x for x in err.splitlines() if x != line and not x.startswith("dancecap: warning:")]
+    assert not others, err
+    return line
+
+
 def temp_files(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name.endswith(".tmp"))
 
@@ -100,8 +108,16 @@ def test_record_onto_a_full_disk_is_one_line_and_no_traceback(tmp_path):
     result = _run_with_file_size_limit(tmp_path, 4096, "record", "--source", "demo", "--seconds",
                                        "5", "--speed", "max", "-o", str(out))
     assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    assert "x.ktake" in result.stderr.splitlines()[-1]
+    assert "x.ktake" in only_line(result.stderr)
+
+
+def test_record_from_a_source_of_too_many_joints_is_one_line_before_any_file(tmp_path):
+    out = tmp_path / "x.ktake"
+    rc, _, err = run_cli("record", "--source", str(repro("r09_chain1200.bvh")), "--seconds", "1",
+                         "--speed", "max", "-o", str(out))
+    assert rc == 2
+    assert only_line(err).endswith("x.ktake: a take holds at most 1024 joints, the source has 1201")
+    assert not out.exists() and not list(tmp_path.iterdir())
 
 
 def _run_with_file_size_limit(cwd: Path, max_bytes: int, *args) -> subprocess.CompletedProcess:
