@@ -379,24 +379,32 @@ def _finish_video(video, take: Path) -> None:
 
 # -- convert and check ---------------------------------------------------------------------------
 
-def _output_target(text: str | None, n_inputs: int) -> Path | None:
+def _output_target(text: str | None, n_inputs: int) -> tuple[Path | None, bool]:
     """``-o``: None (beside each input), a folder (one that exists, or one
-    ending with a slash, created with its parents) or a ``.bvh`` file."""
+    ending with a slash, to be created with its parents) or a ``.bvh`` file;
+    and whether it is a folder to create (:func:`_create_folder`)."""
     if text is None:
-        return None
+        return None, False
     out = Path(text)
     wants_folder = text.endswith(("/", os.sep)) or out.is_dir()
     if not wants_folder:
         if n_inputs > 1:
             raise CliError(f"{out}: with several inputs, -o must be a folder (end it with / to "
                            "create it)")
-        return out
+        return out, False
+    if not out.is_dir() and out.exists():
+        raise CliError(f"{out}: not a folder")
+    return out, not out.is_dir()
+
+
+def _create_folder(out: Path) -> None:
+    """The ``-o`` folder, made once there is something to write into it (a bad input leaves none)."""
     if not out.is_dir():
-        if out.exists():
-            raise CliError(f"{out}: not a folder")
-        out.mkdir(parents=True)
+        try:
+            out.mkdir(parents=True)
+        except OSError as exc:
+            raise CliError(f"{out}: cannot create the folder: {exc.strerror}") from None
         print(f"created folder {out}", file=sys.stderr)
-    return out
 
 
 def cmd_convert(args) -> int:
@@ -406,9 +414,12 @@ def cmd_convert(args) -> int:
                    rotation_order=args.rotation_order, clean=args.clean)
     check_options(**options)
     inputs = [_resolve_source(name) for name in args.inputs]
-    out = _output_target(args.output, len(inputs))
+    out, create = _output_target(args.output, len(inputs))
     for path in inputs:
         motion = _open_input(path, args)
+        if create:
+            _create_folder(out)
+            create = False
         try:
             with _naming(path):
                 results = convert_to_bvh_files(motion, out if out is not None else path.parent,

@@ -45,15 +45,16 @@ STALE_TEMP_AGE_S = 3600.0
 (a writer writes continuously; a pid is reused after a reboot)."""
 
 
-def temp_path_for(path: Path) -> Path:
+def temp_path_for(path: Path, suffix: str = "") -> Path:
     """A hidden, unused-looking name beside ``path`` for its temporary file, with
-    the writer's pid in it (module docstring)."""
-    return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+    the writer's pid in it (module docstring); ``suffix`` (``".c3d"``) ends it
+    for a library that will write only to a name of its kind."""
+    return path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp{suffix}")
 
 
 def _temp_pattern(name: str) -> re.Pattern:
     # Ours only: this name's temporary files, and the pid-less ones of earlier versions.
-    return re.compile(rf"\.{re.escape(name)}\.(?:(\d+)-)?[0-9a-f]{{8}}\.tmp")
+    return re.compile(rf"\.{re.escape(name)}\.(?:(\d+)-)?[0-9a-f]{{8}}\.tmp(?:\.[a-z0-9]{{1,8}})?")
 
 
 def _pid_alive(pid: int) -> bool:

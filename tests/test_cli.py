@@ -205,6 +205,15 @@ def test_convert_to_a_folder_with_a_trailing_slash_creates_it(tmp_path):
     assert "created folder" not in err
 
 
+def test_convert_of_a_bad_input_creates_no_folder(tmp_path):
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\n")
+    out = tmp_path / "new"
+    rc, _, err = run_cli("convert", str(bad), "-o", f"{out}/")
+    assert rc == 2 and err.count("\n") == 1 and "bad.bvh" in err
+    assert not out.exists()
+
+
 def test_convert_several_inputs_want_a_folder(tmp_path):
     rc, _, err = run_cli("convert", "demo", "demo", "-o", str(tmp_path / "x"))
     assert rc == 2 and "must be a folder" in err and err.count("\n") == 1

@@ -268,6 +268,15 @@ def test_c3d_never_overwrites_unasked_and_leaves_no_temporary_file(tmp_path, dem
     assert (tmp_path / "t.c3d").read_text() == "mine"
 
 
+def test_c3d_export_removes_the_ezc3d_file_a_killed_export_left(tmp_path, demo):
+    from tests.test_fileio import _dead_pid
+
+    left = tmp_path / f".u.c3d.{_dead_pid()}-0123abcd.tmp.c3d"
+    left.write_bytes(b"half a C3D file")
+    write_c3d(demo, tmp_path / "u.c3d")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["u.c3d"]
+
+
 # -- raw ----------------------------------------------------------------------------------------
 
 def test_raw_copy_is_byte_for_byte(tmp_path):

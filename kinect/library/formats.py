@@ -50,7 +50,7 @@ from typing import BinaryIO, Callable
 import numpy as np
 
 from convert.errors import OutputExists
-from convert.fileio import atomic_write, temp_path_for
+from convert.fileio import atomic_write, remove_stale_temps, temp_path_for
 from convert.motion import INFERRED, NOT_TRACKED, STATE_NAMES, TRACKED, Motion
 from convert.pipeline import Cancelled
 from convert.timing import dancers
@@ -300,7 +300,8 @@ def write_c3d(motion: Motion, path: str | os.PathLike, *, overwrite: bool = Fals
     del points, residuals
     # ezc3d writes only to a path: a hidden file beside the target, then
     # streamed into atomic_write so the target appears whole or not at all.
-    temp = temp_path_for(path).with_suffix(".tmp" + C3D_SUFFIX)
+    temp = temp_path_for(path, C3D_SUFFIX)
+    remove_stale_temps(path)  # a killed export's ezc3d file, which atomic_write's name is not
     try:
         try:
             c3d.write(str(temp))
