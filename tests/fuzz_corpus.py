@@ -456,7 +456,8 @@ def _judge_run(run: Run, names: list[str], out_dir: Path | None) -> list[str]:
 
 
 def judge(mutant: Mutant, work: Path, good_bvh: dict[str, Path]) -> Verdict:
-    """Run ``info``, ``convert`` (and ``check`` of each BVH written) and ``check`` on the mutant."""
+    """Run ``info``, ``convert`` (and ``check`` of each BVH written), ``check`` and ``record``
+    (and ``info`` of the take) on the mutant."""
     verdict = Verdict(mutant)
     work.mkdir(parents=True, exist_ok=True)
     path = work / mutant.name
@@ -491,6 +492,18 @@ def judge(mutant: Mutant, work: Path, good_bvh: dict[str, Path]) -> Verdict:
     else:
         good = good_bvh[mutant.source]
         run("check", [str(good), "--against", str(path)], extra=[good.name])
+    # A take recorded from the mutant (a replay): refused in one line leaving nothing, or a
+    # take that opens.
+    takes = work / "takes"
+    takes.mkdir()
+    take = takes / "copy.ktake"
+    recorded = run("record", ["--source", str(path), "--seconds", "1", "--speed", "max", "-o",
+                              str(take)], out_dir=takes, extra=[take.name])
+    if recorded.returncode == 0:
+        if not take.is_file():
+            verdict.failures.append("record: exit 0 and no take written")
+        elif run("info", [str(take)], extra=[take.name]).returncode != 0:
+            verdict.failures.append(f"record: exit 0 but {take.name} does not open")
     return verdict
 
 

@@ -36,7 +36,7 @@ def test_every_mutant_keeps_the_rule(fmt, tmp_path):
         pytest.skip(f"the sources of {fmt} are not in {fuzz_corpus.DATA}")
     verdicts = fuzz_corpus.run_corpus(fmt, MUTANTS, tmp_path, seed=SEED)
     assert len(verdicts) == MUTANTS
-    assert all(len(v.runs) >= 3 for v in verdicts)
+    assert all(len(v.runs) >= 4 for v in verdicts)  # info, convert, check, record at least
 
     def report(pairs):
         return "\n".join(f"{v.mutant.mutation} ({v.mutant.source}):\n  " + "\n  ".join(fails)
