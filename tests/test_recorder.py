@@ -189,3 +189,30 @@ def test_the_queue_is_never_sized_from_an_absurd_rate(fps):
     from kinect.recorder import MAX_QUEUE_FPS, queue_frames
     assert 1 <= queue_frames(fps, 60.0) <= MAX_QUEUE_FPS * 60
     assert queue_frames(30.0, 60.0) == 1800
+
+
+def test_two_recorders_racing_for_one_name_keep_one_take_and_fail_the_other(tmp_path):
+    # Both pass the name check at start; the take file is created exclusively at the first
+    # frame, so the second is an error naming the file, and the first take is untouched.
+    from kinect.errors import KinectError
+
+    path = tmp_path / "x.ktake"
+    first_source = ReplaySource(make_motion(30), speed=None)
+    second_source = ReplaySource(make_motion(30), speed=None)
+    first, second = Recorder(first_source, path), Recorder(second_source, path)
+    first.start()
+    second.start()
+    first_source.start()
+    wait_until(lambda: first_source.status.state is SourceState.FINISHED)
+    first_source.stop()
+    first.stop()
+    second_source.start()
+    assert second.finished.wait(20.0)
+    second_source.stop()
+    second.stop()
+    assert first.error is None and first.frames_written == 30
+    assert isinstance(second.error, KinectError) and "x.ktake" in str(second.error)
+    assert "exists" in str(second.error) and second.frames_written == 0
+    with open_take(path) as take:
+        assert take.frames == 30
+        take.verify()
