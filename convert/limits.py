@@ -15,8 +15,11 @@ takes, dataset files and BVH files:
 - *Values.*  A joint position more than :data:`MAX_DISTANCE_M` from the
   sensor (the origin) is a located error, as is a non-finite number in the
   file (``inf``, ``nan``, a number that overflows, such as ``1e308`` in a
-  float32 field) and a tracking state outside 0..2.  There is no silent drop:
-  a reader that cannot trust a value says where it is.
+  float32 field) and a tracking state outside 0..2.  A sensor's floor plane
+  (a, b, c, d) is all NaN (none) or four finite numbers within
+  MAX_DISTANCE_M in magnitude (its normal is a unit vector, ``d`` the
+  sensor's height above the floor).  There is no silent drop: a reader that
+  cannot trust a value says where it is.
 
 The functions return where the first problem is (a frame index) and what it
 is; the caller raises its own layer's error with the file and the place.
@@ -136,6 +139,21 @@ def far_message(distance_m: float) -> str:
     if not np.isfinite(distance_m):
         return "a coordinate is not a finite number"
     return f"position {distance_m:.4g} m from the sensor, beyond {MAX_DISTANCE_M:g} m"
+
+
+def bad_floor_plane(planes: np.ndarray) -> tuple[int, str] | None:
+    """(frame, what is wrong) of the first floor plane (frames, 4) outside the module's rule,
+    or None."""
+    for start in range(0, len(planes), _CHUNK_FRAMES):
+        chunk = np.asarray(planes[start:start + _CHUNK_FRAMES], dtype=np.float64)
+        none = np.isnan(chunk).all(axis=1)
+        bad = ~none & ~(np.abs(chunk) <= MAX_DISTANCE_M).all(axis=1)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            plane = ", ".join(f"{v:.4g}" for v in chunk[k])
+            return start + k, (f"floor plane ({plane}): not four finite numbers within "
+                               f"{MAX_DISTANCE_M:g} (a unit normal and a height in metres)")
+    return None
 
 
 def bad_state(states: np.ndarray) -> tuple[int, ...] | None:

@@ -84,6 +84,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from convert import limits
 from convert.motion import INFERRED, NOT_TRACKED, TRACKED, Frame
 from convert.rotations import matrix_to_quat, quat_to_matrix
 from convert.skeleton import NITE2, JointSet
@@ -482,13 +483,17 @@ def nite_to_camera(p_mm: np.ndarray, Q_nite: np.ndarray) -> tuple[np.ndarray, np
 
 def nite_floor_plane(floor, confidence: float) -> np.ndarray:
     """(4,) ``(A, B, C, D)``, ``A x + B y + C z + D = 0`` in camera space metres,
-    from a NiTE plane (``point`` mm, unit ``normal``); NaN when ``confidence`` is 0."""
+    from a NiTE plane (``point`` mm, unit ``normal``); NaN when ``confidence`` is 0 or
+    the plane is none (:func:`convert.limits.bad_floor_plane`)."""
     if not confidence > 0:
         return np.full(4, np.nan)
     point_m = NITE_TO_CAMERA @ [floor.point.x, floor.point.y, floor.point.z] * MM_TO_M
     normal = NITE_TO_CAMERA @ [floor.normal.x, floor.normal.y, floor.normal.z]
-    normal = normal / np.linalg.norm(normal)
-    return np.append(normal, -normal @ point_m)
+    with np.errstate(all="ignore"):
+        normal = normal / np.linalg.norm(normal)
+        plane = np.append(normal, -normal @ point_m)
+    # A plane the take could not keep (a zero normal, a point kilometres away) is no floor.
+    return np.full(4, np.nan) if limits.bad_floor_plane(plane[None]) else plane
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:

@@ -330,7 +330,8 @@ class TakeWriter:
                               where=where)
         time_s = float(frame.time_s)
         self._check_time(time_s, where)
-        self._check_values(pos[None], arrays["states"][None], self._frames)
+        self._check_values(pos[None], arrays["states"][None], self._frames,
+                           arrays["floor_planes"][None] if "floor_planes" in arrays else None)
 
         self._record[...] = self._blank
         f = self._fields
@@ -379,7 +380,7 @@ class TakeWriter:
         problem = limits.clock_problem(motion.times_s, median=False)
         if problem is not None:
             raise KinectError(problem[1], path=self.path, where=f"frame {self._frames + problem[0]}")
-        self._check_values(motion.positions_m, motion.states, self._frames)
+        self._check_values(motion.positions_m, motion.states, self._frames, motion.floor_planes)
 
         for start in range(0, n, _WRITE_CHUNK):
             stop = min(start + _WRITE_CHUNK, n)
@@ -453,10 +454,14 @@ class TakeWriter:
                               f"{limits.MAX_JUMP_S:g} s (last frame at {self._last_time_s} s)",
                               path=self.path, where=where)
 
-    def _check_values(self, positions_m: np.ndarray, states: np.ndarray, first: int) -> None:
+    def _check_values(self, positions_m: np.ndarray, states: np.ndarray, first: int,
+                      floor_planes: np.ndarray | None = None) -> None:
         """Refuse what the reader would refuse (:mod:`convert.limits`): a take never holds
-        positions beyond 20 m or states outside 0..2.  Arrays are (frames, bodies, joints, ...),
-        the first one being frame ``first``."""
+        positions beyond 20 m, states outside 0..2 or a floor plane that is none.  Arrays are
+        (frames, bodies, joints, ...) and (frames, 4), the first one being frame ``first``."""
+        plane = None if floor_planes is None else limits.bad_floor_plane(floor_planes)
+        if plane is not None:
+            raise KinectError(plane[1], path=self.path, where=f"frame {first + plane[0]}")
         far = limits.far_position(positions_m)
         if far is not None:
             (k, body, joint), distance = far
@@ -673,6 +678,8 @@ class Take:
             k, body, joint = state
             check((k, f"body slot {body + 1}, joint {self.joint_set.names[joint]}: tracking "
                       f"state {records['states'][k, body, joint]} is not 0, 1 or 2"))
+        if "floor_planes" in records.dtype.names:
+            check(limits.bad_floor_plane(records["floor_planes"]))
         self.gaps = limits.clock_gaps(times_s)
         arrays = {name: records[name] for name in _OPTIONAL_ARRAYS if name in records.dtype.names}
         values = {name: records["values"][:, k] for k, name in enumerate(h["frame_values"])}

@@ -6,6 +6,7 @@ Every error is one line naming the file; nothing damaged passes as good.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from pathlib import Path
@@ -312,3 +313,51 @@ def test_dataset_gap_is_reported(tmp_path):
     motion = open_recording(path, report=found.append)
     assert motion.n_frames == len(lines)
     assert any("1 gap" in line and "before frame 500" in line for line in found)
+
+
+# -- a sensor's floor plane is a plane or none ---------------------------------------------------
+
+@pytest.mark.parametrize("plane, ok", [
+    ((0, 1, 0, 0.95), True), ((0, 0, 0, 0), True), ((np.nan,) * 4, True),
+    ((0, 0.999, 0.04, -1.2), True), ((1e30, 1, 0, 0.95), False), ((0, 1, 0, 25), False),
+    ((0, np.inf, 0, 0), False), ((0, 1, np.nan, 0), False), ((0, -21, 0, 0), False),
+])
+def test_limits_floor_plane_rule(plane, ok):
+    planes = np.array([(0, 1, 0, 1), plane], dtype=np.float32)
+    found = limits.bad_floor_plane(planes)
+    assert (found is None) == ok
+    if not ok:
+        assert found[0] == 1 and "floor plane" in found[1]
+
+
+def _with_floor(frames=4):
+    m = _motion(frames=frames)
+    return dataclasses.replace(m, floor_planes=np.tile(np.float32([0, 1, 0, 0.95]), (frames, 1)))
+
+
+def test_take_with_a_floor_plane_that_is_none_is_refused_at_its_frame(tmp_path):
+    bad = _with_floor()
+    bad.floor_planes[2] = (1e30, 1, 0, 0.95)
+    with pytest.raises(KinectError, match=r"frame 2: floor plane \(1e\+30, 1, 0, 0.95\): not four"):
+        write_take(tmp_path / "w.ktake", bad)
+    path = tmp_path / "t.ktake"
+    write_take(path, _with_floor())
+    rewrite_record(path, 2, floor_planes=(0, 1, 0, 1e30))
+    with pytest.raises(KinectError, match=r"\(frame 2\): floor plane \(0, 1, 0, 1e\+30\)") as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+def test_a_live_floor_plane_that_is_none_becomes_nan():
+    from types import SimpleNamespace
+
+    from kinect.nite import nite_floor_plane
+
+    def plane(point, normal):
+        xyz = lambda v: SimpleNamespace(x=v[0], y=v[1], z=v[2])  # noqa: E731
+        return SimpleNamespace(point=xyz(point), normal=xyz(normal))
+
+    good = nite_floor_plane(plane((0, -950, 2000), (0, 1, 0)), 1.0)
+    assert np.isfinite(good).all() and abs(good[3]) < 2
+    assert np.isnan(nite_floor_plane(plane((0, -1e9, 0), (0, 1, 0)), 1.0)).all()
+    assert np.isnan(nite_floor_plane(plane((0, -950, 0), (0, 0, 0)), 1.0)).all()

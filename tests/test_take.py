@@ -180,6 +180,16 @@ json_values = st.recursive(
 
 
 @st.composite
+def floor_planes(draw, frames: int | None = None):
+    """(frames, 4) float32 floor planes a take keeps: each all NaN (none) or four numbers
+    within 20 (convert.limits); (4,) when ``frames`` is None."""
+    n = 1 if frames is None else frames
+    planes = draw(hnp.arrays(np.float32, (n, 4), elements=st.floats(-20, 20, width=32)))
+    planes[draw(hnp.arrays(np.bool_, n))] = np.nan
+    return planes[0] if frames is None else planes
+
+
+@st.composite
 def motions(draw):
     joint_set = draw(st.sampled_from(JOINT_SETS))
     frames = draw(st.integers(0, 5))
@@ -198,8 +208,10 @@ def motions(draw):
     arrays = {}
     for name in OPTIONAL:
         if draw(st.booleans()):
-            shape = (frames, 4) if name == "floor_planes" else (frames, bodies, j, 4)
-            arrays[name] = draw(hnp.arrays(np.float32, shape, elements=f32))
+            if name == "floor_planes":
+                arrays[name] = draw(floor_planes(frames))
+            else:
+                arrays[name] = draw(hnp.arrays(np.float32, (frames, bodies, j, 4), elements=f32))
     gravity = draw(st.none() | hnp.arrays(np.float32, 3, elements=st.floats(-2, 2, width=32)))
     names = draw(st.lists(st.text(), max_size=3, unique=True))
     values = {n: draw(hnp.arrays(np.float64, frames)) for n in names}
@@ -239,8 +251,8 @@ def frame_lists(draw):
                             ("orientations_hier", "orientations_hier"),
                             ("floor_plane", "floor_planes")):
             if options[field] and draw(st.booleans()):
-                shape = (4,) if name == "floor_plane" else (b, j, 4)
-                arrays[name] = draw(hnp.arrays(np.float32, shape))
+                arrays[name] = draw(floor_planes()) if name == "floor_plane" else \
+                    draw(hnp.arrays(np.float32, (b, j, 4)))
         frames.append(Frame(
             index=100 + i, time_s=float(i),
             positions_m=draw(hnp.arrays(np.float32, (b, j, 3), elements=st.floats(-11, 11, width=32))),
