@@ -223,7 +223,9 @@ def _lateral(rig: Rig, leaving: list[list[tuple]], aim: Aim) -> Twist | None:
     left, right = pair
     line = (start[left.target] + left.rest) - (start[right.target] + right.rest)
     axis = line - (line @ bone) * bone
-    if np.linalg.norm(axis) < WELL_CONDITIONED_SIN * np.linalg.norm(line):
+    # "<=": left and right at one place (a zero line, as dancecap's own BVH has at its
+    # hips) is no left/right line at all.
+    if np.linalg.norm(axis) <= WELL_CONDITIONED_SIN * np.linalg.norm(line):
         return None
     return Twist(left.target, right.target, axis / np.linalg.norm(axis))
 

@@ -323,3 +323,22 @@ if __name__ == "__main__":
     from conftest import SHARED_DATA
 
     report(SHARED_DATA)
+
+
+def test_dancecap_own_bvh_converts_again_without_a_floating_point_warning(tmp_path):
+    # Its hips hold left and right at one place: a fork with no left/right line, which once
+    # divided zero by zero (hidden from users only by the CLI's warning filter).
+    import warnings
+
+    from convert.pipeline import convert_to_bvh_files
+    from kinect.recordings import open_recording
+    from resources import DEMO_TAKE
+
+    demo = open_recording(DEMO_TAKE)
+    first = convert_to_bvh_files(demo, tmp_path, name="own", clean=False)[0]
+    own = open_recording(first.path)
+    with warnings.catch_warnings(), np.errstate(all="raise"):
+        warnings.simplefilter("error", RuntimeWarning)
+        again = convert_to_bvh_files(own, tmp_path / "again", name="again", profile="kinect",
+                                     clean=False)
+    assert again[0].frames == first.frames
