@@ -608,6 +608,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# The fuzz tests set this to "1": numpy's floating-point warnings then reach stderr, so that
+# one is fixed where it arises rather than hidden by main's filter (the users' last resort).
+SHOW_NUMPY_WARNINGS = "DANCECAP_SHOW_NUMPY_WARNINGS"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -619,6 +624,8 @@ def main(argv: list[str] | None = None) -> int:
         from app.gui import run_app
         return run_app(args.source, args.output)
     try:
+        if os.environ.get(SHOW_NUMPY_WARNINGS) == "1":
+            return args.run(args)
         # numpy's floating-point warnings on hostile numbers are no message for
         # the user: every reader reports what it refuses in its own words.
         with np.errstate(all="ignore"), warnings.catch_warnings():

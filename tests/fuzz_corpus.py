@@ -390,8 +390,10 @@ def _limit_memory() -> None:
 def run_cli(command: str, args: list[str], cwd: Path) -> Run:
     """``python -m app.cli COMMAND ARGS`` in a subprocess under the limits; its own rusage."""
     argv = [sys.executable, "-m", "app.cli", command, *args]
+    # Warnings shown, numpy's too (app.cli.SHOW_NUMPY_WARNINGS): the rule's "no RuntimeWarning"
+    # finds each at its source instead of trusting the CLI's filter.
     env = {**os.environ, "PYTHONPATH": str(CODE), "QT_QPA_PLATFORM": "offscreen",
-           "PYTHONWARNINGS": "default"}
+           "PYTHONWARNINGS": "default", "DANCECAP_SHOW_NUMPY_WARNINGS": "1"}
     env.pop("PYTHONHASHSEED", None)
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
         start = time.monotonic()

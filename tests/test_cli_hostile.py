@@ -287,15 +287,8 @@ def test_convert_onto_a_full_disk_is_one_line_and_leaves_no_file(tmp_path):
 
 # -- R04: a damaged take ------------------------------------------------------------------------
 
-def _skips_damaged() -> bool:
-    import inspect
-    return "skip_damaged" in inspect.signature(open_recording).parameters
-
-
 @pytest.mark.parametrize("command", ["convert", "check", "record"])
 def test_a_damaged_take_is_refused_by_default_and_skipped_when_asked(tmp_path, command):
-    if not _skips_damaged():
-        pytest.skip("open_recording has no skip_damaged yet (engineer Q's reader)")
     src = repro("r04_damaged_frame6.ktake")
     against = repro("r_demo3s.ktake")
     run_cli("convert", str(against), "-o", str(tmp_path / "good.bvh"), check_rc=0)
