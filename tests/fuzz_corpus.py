@@ -53,7 +53,7 @@ MEMORY_LIMIT_BYTES = 2**30
 RULE = ("exit 0 or 2; on 2 exactly one stderr line that is not a 'dancecap: warning:' line, "
         "naming a file of the command, and no file left in the output folder; no traceback and "
         "no RuntimeWarning ever; under 10 s and 1 GB; exit 0 of convert only with BVH files that "
-        "pass 'dancecap check OUT --against INPUT'")
+        "pass 'dancecap check OUT --against INPUT', exit 0 of record only with a take that opens")
 
 # dancecap's own centimetre BVH (made from the take by ``dancecap convert``): checkable against it
 OWN_BVH = "r_demo3s_dancer1.bvh"
