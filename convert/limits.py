@@ -18,8 +18,9 @@ takes, dataset files and BVH files:
   float32 field) and a tracking state outside 0..2.  A sensor's floor plane
   (a, b, c, d) is all NaN (none) or four finite numbers within
   MAX_DISTANCE_M in magnitude (its normal is a unit vector, ``d`` the
-  sensor's height above the floor).  There is no silent drop: a reader that
-  cannot trust a value says where it is.
+  sensor's height above the floor); an orientation is none (NaN) or a
+  quaternion of unit norm (within :data:`QUAT_NORM_TOL`).  There is no silent
+  drop: a reader that cannot trust a value says where it is.
 
 The functions return where the first problem is (a frame index) and what it
 is; the caller raises its own layer's error with the file and the place.
@@ -153,6 +154,24 @@ def bad_floor_plane(planes: np.ndarray) -> tuple[int, str] | None:
             plane = ", ".join(f"{v:.4g}" for v in chunk[k])
             return start + k, (f"floor plane ({plane}): not four finite numbers within "
                                f"{MAX_DISTANCE_M:g} (a unit normal and a height in metres)")
+    return None
+
+
+QUAT_NORM_TOL = 1e-3
+
+
+def bad_orientation(Q: np.ndarray) -> tuple[tuple[int, ...], float] | None:
+    """(index of the leading axes, norm) of the first quaternion (..., 4) that is neither
+    none (all NaN) nor of unit norm, or None."""
+    for start in range(0, len(Q), _CHUNK_FRAMES):
+        chunk = np.asarray(Q[start:start + _CHUNK_FRAMES], dtype=np.float64)
+        none = np.isnan(chunk).all(axis=-1)
+        with np.errstate(all="ignore"):  # 1e30 squared: the norm is inf, and refused
+            norm = np.sqrt((chunk * chunk).sum(axis=-1))
+        bad = np.argwhere(~none & ~(np.abs(norm - 1.0) < QUAT_NORM_TOL))
+        if bad.size:
+            where = tuple(int(k) for k in bad[0])
+            return (start + where[0], *where[1:]), float(norm[where])
     return None
 
 

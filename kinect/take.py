@@ -145,6 +145,20 @@ def _layout_json(dtype: np.dtype) -> list:
     return json.loads(json.dumps(dtype.descr))
 
 
+_ORIENTATIONS = ("orientations_abs", "orientations_hier")
+
+
+def _orientation_problem(name: str, Q: np.ndarray, joint_set: JointSet) -> tuple[int, str] | None:
+    """(frame, message) of the first quaternion of ``Q`` (frames, bodies, joints, 4) that is
+    neither none nor a unit quaternion, or None."""
+    bad = limits.bad_orientation(Q)
+    if bad is None:
+        return None
+    (k, body, joint), norm = bad
+    return k, (f"body slot {body + 1}, joint {joint_set.names[joint]}: {name} quaternion of "
+               f"norm {norm:.4g}, not a unit quaternion or none")
+
+
 def joint_set_problem(joint_set: JointSet) -> str | None:
     """Why a take cannot hold ``joint_set``, or None (a recorder asks before it starts)."""
     if len(joint_set) > MAX_JOINTS:
@@ -331,7 +345,8 @@ class TakeWriter:
         time_s = float(frame.time_s)
         self._check_time(time_s, where)
         self._check_values(pos[None], arrays["states"][None], self._frames,
-                           arrays["floor_planes"][None] if "floor_planes" in arrays else None)
+                           arrays["floor_planes"][None] if "floor_planes" in arrays else None,
+                           {name: arrays[name][None] for name in _ORIENTATIONS if name in arrays})
 
         self._record[...] = self._blank
         f = self._fields
@@ -380,7 +395,9 @@ class TakeWriter:
         problem = limits.clock_problem(motion.times_s, median=False)
         if problem is not None:
             raise KinectError(problem[1], path=self.path, where=f"frame {self._frames + problem[0]}")
-        self._check_values(motion.positions_m, motion.states, self._frames, motion.floor_planes)
+        self._check_values(motion.positions_m, motion.states, self._frames, motion.floor_planes,
+                           {name: getattr(motion, name) for name in _ORIENTATIONS
+                            if getattr(motion, name) is not None})
 
         for start in range(0, n, _WRITE_CHUNK):
             stop = min(start + _WRITE_CHUNK, n)
@@ -455,13 +472,19 @@ class TakeWriter:
                               path=self.path, where=where)
 
     def _check_values(self, positions_m: np.ndarray, states: np.ndarray, first: int,
-                      floor_planes: np.ndarray | None = None) -> None:
+                      floor_planes: np.ndarray | None = None,
+                      orientations: dict[str, np.ndarray] | None = None) -> None:
         """Refuse what the reader would refuse (:mod:`convert.limits`): a take never holds
-        positions beyond 20 m, states outside 0..2 or a floor plane that is none.  Arrays are
-        (frames, bodies, joints, ...) and (frames, 4), the first one being frame ``first``."""
+        positions beyond 20 m, states outside 0..2, a floor plane that is none or an
+        orientation that is no unit quaternion.  Arrays are (frames, bodies, joints, ...) and
+        (frames, 4), the first one being frame ``first``."""
         plane = None if floor_planes is None else limits.bad_floor_plane(floor_planes)
         if plane is not None:
             raise KinectError(plane[1], path=self.path, where=f"frame {first + plane[0]}")
+        for name, Q in (orientations or {}).items():
+            problem = _orientation_problem(name, Q, self.joint_set)
+            if problem is not None:
+                raise KinectError(problem[1], path=self.path, where=f"frame {first + problem[0]}")
         far = limits.far_position(positions_m)
         if far is not None:
             (k, body, joint), distance = far
@@ -680,6 +703,9 @@ class Take:
                       f"state {records['states'][k, body, joint]} is not 0, 1 or 2"))
         if "floor_planes" in records.dtype.names:
             check(limits.bad_floor_plane(records["floor_planes"]))
+        for name in _ORIENTATIONS:
+            if name in records.dtype.names:
+                check(_orientation_problem(name, records[name], self.joint_set))
         self.gaps = limits.clock_gaps(times_s)
         arrays = {name: records[name] for name in _OPTIONAL_ARRAYS if name in records.dtype.names}
         values = {name: records["values"][:, k] for k, name in enumerate(h["frame_values"])}

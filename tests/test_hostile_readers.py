@@ -361,3 +361,41 @@ def test_a_live_floor_plane_that_is_none_becomes_nan():
     assert np.isfinite(good).all() and abs(good[3]) < 2
     assert np.isnan(nite_floor_plane(plane((0, -1e9, 0), (0, 1, 0)), 1.0)).all()
     assert np.isnan(nite_floor_plane(plane((0, -950, 0), (0, 0, 0)), 1.0)).all()
+
+
+# -- an orientation is a unit quaternion or none -------------------------------------------------
+
+def _with_orientations(frames=4):
+    m = _motion(frames=frames)
+    Q = np.zeros(m.positions_m.shape[:3] + (4,), np.float32)
+    Q[..., 3] = 1
+    Q[:, :, 4] = np.nan  # a joint without an orientation
+    return dataclasses.replace(m, orientations_abs=Q)
+
+
+@pytest.mark.parametrize("q, message", [
+    ((1e30, 0, 0, 1), r"norm 1e\+30"), ((0, 0, 0, 0), "norm 0,"), ((0.5, 0, 0, 0.5), "norm 0.7071"),
+    ((np.nan, 0, 0, 1), "norm nan"),
+])
+def test_take_orientation_that_is_no_unit_quaternion_is_refused(tmp_path, q, message):
+    bad = _with_orientations()
+    bad.orientations_abs[1, 0, 7] = q
+    pattern = r"frame 1: body slot 1, joint \w+: orientations_abs quaternion of " + message
+    with pytest.raises(KinectError, match=pattern):
+        write_take(tmp_path / "w.ktake", bad)
+    path = tmp_path / "t.ktake"
+    write_take(path, _with_orientations())
+    with open_take(path) as take:
+        Q = take.motion.orientations_abs[1].copy()
+    Q[0, 7] = q
+    rewrite_record(path, 1, orientations_abs=Q)
+    with pytest.raises(KinectError, match=r"\(frame 1\): body slot 1, joint \w+: orientations_abs"
+                                          r" quaternion of " + message) as e:
+        open_recording(path)
+    one_line_error(e, path)
+
+
+def test_limits_orientation_rule():
+    Q = np.array([[0, 0, 0, 1], [np.nan] * 4, [0, 0.6, 0, 0.8], [0, 0, 0, 1.0005]])
+    assert limits.bad_orientation(Q) is None
+    assert limits.bad_orientation(np.vstack([Q, [0, 0, 0, 1.01]]))[0] == (4,)

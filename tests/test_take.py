@@ -49,7 +49,10 @@ def make_motion(joint_set=KINECT_V1, frames=3, bodies=2, *, seed=0, optional=(),
     for name in OPTIONAL:
         if name in optional:
             shape = (frames, 4) if name == "floor_planes" else (frames, bodies, j, 4)
-            arrays[name] = rng.normal(size=shape).astype(np.float32)
+            a = rng.normal(size=shape)
+            if name != "floor_planes":  # orientations are unit quaternions (convert.limits)
+                a /= np.linalg.norm(a, axis=-1, keepdims=True)
+            arrays[name] = a.astype(np.float32)
     return Motion.from_positions(
         joint_set, positions_m, np.arange(frames) / 30.0 + 12.5,
         gravity=None if gravity is None else np.asarray(gravity, dtype=np.float32),
@@ -180,6 +183,17 @@ json_values = st.recursive(
 
 
 @st.composite
+def orientations(draw, shape: tuple[int, ...]):
+    """float32 xyzw quaternions of ``shape`` (..., 4) a take keeps: unit, or all NaN (none)."""
+    Q = draw(hnp.arrays(np.float64, shape, elements=st.floats(-1, 1)))
+    norm = np.linalg.norm(Q, axis=-1, keepdims=True)
+    with np.errstate(all="ignore"):
+        Q = np.where(norm > 0.1, Q / norm, np.nan)
+    Q[draw(hnp.arrays(np.bool_, shape[:-1]))] = np.nan
+    return Q.astype(np.float32)
+
+
+@st.composite
 def floor_planes(draw, frames: int | None = None):
     """(frames, 4) float32 floor planes a take keeps: each all NaN (none) or four numbers
     within 20 (convert.limits); (4,) when ``frames`` is None."""
@@ -195,7 +209,6 @@ def motions(draw):
     frames = draw(st.integers(0, 5))
     bodies = draw(st.integers(1, 3))
     j = len(joint_set)
-    f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
     # Positions within 20 m of the sensor (|x|, |y|, |z| <= 11), states 0..2 and
     # jumps of at most an hour: the bounds of convert.limits, which takes keep.
     coordinate = st.floats(-11, 11, width=32) | st.just(np.float32(np.nan))
@@ -211,7 +224,7 @@ def motions(draw):
             if name == "floor_planes":
                 arrays[name] = draw(floor_planes(frames))
             else:
-                arrays[name] = draw(hnp.arrays(np.float32, (frames, bodies, j, 4), elements=f32))
+                arrays[name] = draw(orientations((frames, bodies, j, 4)))
     gravity = draw(st.none() | hnp.arrays(np.float32, 3, elements=st.floats(-2, 2, width=32)))
     names = draw(st.lists(st.text(), max_size=3, unique=True))
     values = {n: draw(hnp.arrays(np.float64, frames)) for n in names}
@@ -252,7 +265,7 @@ def frame_lists(draw):
                             ("floor_plane", "floor_planes")):
             if options[field] and draw(st.booleans()):
                 arrays[name] = draw(floor_planes()) if name == "floor_plane" else \
-                    draw(hnp.arrays(np.float32, (b, j, 4)))
+                    draw(orientations((b, j, 4)))
         frames.append(Frame(
             index=100 + i, time_s=float(i),
             positions_m=draw(hnp.arrays(np.float32, (b, j, 3), elements=st.floats(-11, 11, width=32))),
