@@ -80,6 +80,10 @@ class Recorder:
     def start(self) -> None:
         """Checks the path, subscribes to the source and starts the writing thread."""
         # lexists: a dangling symbolic link is a name already taken, too.
+        if os.path.islink(self.path) and not self.path.exists():
+            raise KinectError(f"already exists as a link to {os.readlink(self.path)}, which does "
+                              "not; choose another name (a take is never written through a link)",
+                              path=self.path)
         if os.path.lexists(self.path):
             raise KinectError("already exists; choose another name (takes are never overwritten)",
                               path=self.path)

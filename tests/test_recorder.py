@@ -180,7 +180,8 @@ def test_a_dangling_symlink_is_a_taken_name(tmp_path):
     from kinect.errors import KinectError
     out = tmp_path / "x.ktake"
     out.symlink_to(tmp_path / "nowhere.ktake")
-    with pytest.raises(KinectError, match="already exists"):
+    with pytest.raises(KinectError, match=r"x\.ktake: already exists as a link to .*nowhere\.ktake, "
+                                          r"which does not; choose another name"):
         Recorder(ReplaySource(make_motion(30), speed=None), out).start()
 
 
