@@ -32,6 +32,7 @@ from app.cli_library import printable
 from app.paths import keeps_journal
 from convert.rotations import ROTATION_ORDERS, check_rotation_order
 from convert.bvh import BVH_UNITS
+from kinect.errors import DamagedTake
 from kinect.recordings import FORMATS, open_recording, sniff
 
 EXIT_OK = 0
@@ -94,8 +95,12 @@ def _open_input(path: Path, args, **options) -> Motion:
         # reported, and a gap in their place.
         options["skip_damaged"] = True
     with _naming(path):
-        motion = open_recording(path, fps_in=args.fps_in, report=_warn, bvh_units=args.units_in,
-                                **options)
+        try:
+            motion = open_recording(path, fps_in=args.fps_in, report=_warn,
+                                    bvh_units=args.units_in, **options)
+        except DamagedTake as exc:
+            raise CliError(f"{exc} (--skip-damaged reads the take without its damaged "
+                           "frames)") from None
         check_clock(motion)
     return motion
 
@@ -183,6 +188,10 @@ def _print_info(path: Path, s: dict) -> None:
     if "dropped_bytes" in s:
         line("recovered", f"{s['dropped_bytes']} incomplete bytes at the end were dropped"
              if s["dropped_bytes"] else "complete (no bytes dropped)")
+    if s.get("damaged_frames_skipped"):
+        n = s["damaged_frames_skipped"]
+        line("damaged", f"{n} frame{'s' if n > 1 else ''} with a checksum mismatch, left out of "
+                        "this summary (--skip-damaged)")
     if meta.get("duplicate_frames"):
         line("duplicates", f"{meta['duplicate_frames']} frames repeat the frame index of the "
                            "line before (kept as extra frames at the same time)")
@@ -241,9 +250,11 @@ def cmd_info(args) -> int:
         from kinect.library import take_metadata
         from kinect.library.journal import read as read_journal
 
+        # Every frame's checksum was checked by the read above: a damaged take was refused
+        # there, or, with --skip-damaged, read without the damaged frames (counted here).
         with open_take(path) as take:
-            take.verify()
             summary["dropped_bytes"] = take.dropped_bytes
+        summary["damaged_frames_skipped"] = motion.meta.get("damaged_frames_skipped", 0)
         md, problems = take_metadata(path, motion.meta)
         for problem in problems:
             _warn(problem)

@@ -82,7 +82,7 @@ from convert.errors import ConvertError
 from convert.fileio import atomic_write, fsync_directory, open_input
 from convert.motion import Frame, Motion
 from convert.skeleton import JointSet
-from kinect.errors import KinectError
+from kinect.errors import DamagedTake, KinectError
 
 try:
     import fcntl
@@ -623,16 +623,16 @@ class Take:
 
     def _damage_error(self, damaged: np.ndarray) -> KinectError:
         more = f" ({len(damaged)} damaged frames in all)" if len(damaged) > 1 else ""
-        return self._error(int(damaged[0]), f"checksum mismatch{more}")
+        return self._error(int(damaged[0]), f"checksum mismatch{more}", DamagedTake)
 
     def _crc_ok(self, i: int) -> bool:
         offset = self.data_offset + i * self.record_size
         crc = zlib.crc32(self._bytes[offset:offset + self.record_size - 4])
         return crc == self._records["crc"][i]
 
-    def _error(self, i: int, message: str) -> KinectError:
-        return KinectError(message, path=self.path,
-                           where=f"offset {self.data_offset + i * self.record_size} (frame {i})")
+    def _error(self, i: int, message: str, kind: type[KinectError] = KinectError) -> KinectError:
+        return kind(message, path=self.path,
+                    where=f"offset {self.data_offset + i * self.record_size} (frame {i})")
 
     def _map_records(self, f, size: int, dtype: np.dtype, damaged: str) -> None:
         """Map the complete records, find the torn tail, build the motion."""
@@ -687,7 +687,7 @@ class Take:
             # A value broken by damage is reported as the damage it is.
             around = [int(kept[k - 1])] if k and message.startswith("time") else []
             if not all(self._crc_ok(j) for j in (*around, i)):
-                message = "checksum mismatch"
+                raise self._error(i, "checksum mismatch", DamagedTake)
             raise self._error(i, message)
 
         check(limits.clock_problem(times_s, median=False))

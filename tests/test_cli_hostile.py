@@ -7,6 +7,7 @@ a child process, the way a user runs it."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import resource
 import signal
@@ -299,11 +300,26 @@ def test_a_damaged_take_is_refused_by_default_and_skipped_when_asked(tmp_path, c
             "record": ["record", "--source", str(src), "--speed", "max", "-o", str(out)]}[command]
     rc, _, err = run_cli(*args)
     assert rc == 2
-    assert "r04_damaged_frame6.ktake" in one_line(err)
+    line = one_line(err)
+    assert "r04_damaged_frame6.ktake: offset 7552 (frame 6): checksum mismatch" in line
+    assert line.endswith("(--skip-damaged reads the take without its damaged frames)")
     assert not out.exists()
     rc, _, err = run_cli(*args, "--skip-damaged")
     assert rc == 0, err
     assert "damaged" in err
+
+
+def test_info_of_a_damaged_take_names_the_damage_and_with_skip_damaged_describes_the_rest():
+    src = repro("r04_damaged_frame6.ktake")
+    rc, _, err = run_cli("info", str(src))
+    assert rc == 2 and "frame 6): checksum mismatch (--skip-damaged" in only_line(err)
+    rc, out, err = run_cli("info", str(src), "--skip-damaged")
+    assert rc == 0, err
+    assert "1 damaged frame (checksum mismatch) left out, the first frame 6" in err
+    assert "frames:       89" in out
+    assert "damaged:      1 frame with a checksum mismatch, left out of this summary" in out
+    rc, out, err = run_cli("info", str(src), "--skip-damaged", "--json")
+    assert rc == 0 and json.loads(out)["damaged_frames_skipped"] == 1
 
 
 # -- R15: BVH input units ----------------------------------------------------------------------
