@@ -499,6 +499,10 @@ class LibraryPane(QtWidgets.QWidget):
         self.last_verify_report: VerifyReport | None = None
         self._task = None  # the verification or export under way
         self._after_task: Callable[[], None] | None = None
+        self._after_timer = QtCore.QTimer(self)
+        self._after_timer.setSingleShot(True)
+        self._after_timer.setInterval(0)
+        self._after_timer.timeout.connect(self._run_after_task)
         self._export_to: Path | None = None
         self._export_choice: dict = {}  # the last export's folder and formats, offered again
         self.last_export_result = None
@@ -1009,8 +1013,8 @@ class LibraryPane(QtWidgets.QWidget):
 
     @property
     def busy_with_task(self) -> bool:
-        """Whether a verification or an export is under way."""
-        return self._task is not None
+        """Whether a verification or an export is under way (or its next step is due)."""
+        return self._task is not None or self._after_task is not None
 
     def _start_task(self, worker, title: str, label: str, returned) -> None:
         self._task = worker
@@ -1037,6 +1041,13 @@ class LibraryPane(QtWidgets.QWidget):
         of the work, if there is one (the export after its planning)."""
         self._close_task_progress()
         self._task = None
+        if self._after_task is not None:
+            # From the event loop, not from inside this signal: the step may ask in a modal
+            # dialog, and while that runs the finished worker is let go of (superqt keeps it
+            # only until its last signal); its own signal must not still be on the stack.
+            self._after_timer.start()
+
+    def _run_after_task(self) -> None:
         step, self._after_task = self._after_task, None
         if step is not None and not self._closing:
             step()
@@ -1044,7 +1055,7 @@ class LibraryPane(QtWidgets.QWidget):
     def verify(self) -> None:
         """Recompute the checksums of every recorded file on a worker, with progress;
         then the badges follow and the status bar says what was found."""
-        if self.library is None or self._task is not None:
+        if self.library is None or self.busy_with_task:
             return
         self._start_task(task_worker(_verify_catalogue, self.library.folder),
                          "Verify files", "Checking the files' checksums…", self._verified)
@@ -1095,7 +1106,7 @@ class LibraryPane(QtWidgets.QWidget):
         """
         from app.library_dialogs import ask_replace_bag  # here: it builds on this module
 
-        if self._task is not None:
+        if self.busy_with_task:
             self.error.emit("A verification or an export is under way; wait for it to end")
             return False
         to = Path(to).absolute()
@@ -1166,6 +1177,8 @@ class LibraryPane(QtWidgets.QWidget):
         """Stop what runs in the background (the window is closing); safe to call twice."""
         self._closing = True
         self._watch_timer.stop()
+        self._after_timer.stop()
+        self._after_task = None
         if self._task is not None:
             self._task.quit()
         if self._refresh_worker is not None:

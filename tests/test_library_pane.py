@@ -516,6 +516,27 @@ def test_two_selected_takes_export_in_every_format_through_the_dialog(qtbot, pan
     assert len(pane.library.files(library["jota"])) == 1 + 2 + 3  # take, 2 BVH, csv, c3d, raw
 
 
+def test_the_step_after_planning_runs_from_the_event_loop_not_inside_the_workers_signal(
+        qtbot, pane, library, tmp_path, monkeypatch):
+    # It may open a modal dialog, during which the finished worker is let go of: its
+    # signal must not still be on the stack (a segfault, seen once under load).
+    senders = []
+    original = pane._export_plan
+
+    def spy(plan):
+        senders.append(pane.sender())
+        return original(plan)
+
+    monkeypatch.setattr(pane, "_export_plan", spy)
+    out = tmp_path / "exports"
+    out.mkdir()
+    pane.start_export([library["salsa"]], out, **{**EXPORT, "formats": ["csv"]})
+    qtbot.waitUntil(lambda: bool(senders), timeout=120_000)
+    wait_for_task(qtbot, pane)
+    assert senders == [pane._after_timer]
+    assert any(p.suffix == ".csv" for p in out.rglob("*"))  # and the export went on
+
+
 def test_files_in_the_way_are_asked_about_before_anything_is_written(qtbot, pane, library, tmp_path):
     from kinect.library.export import plan_export
 
