@@ -657,19 +657,20 @@ def load_child():
 
 @pytest.mark.slow
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL")
-def test_sigkill_while_writing_loses_no_appended_frame(tmp_path):
-    path = tmp_path / "killed.ktake"
+def sigkill_child_after(args: list[str], count: int) -> int:
+    """Run ``python ARGS`` (a writer that prints each frame number it has appended), SIGKILL
+    it once it has reported ``count``; returns the last number it reported."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (
         str(REPO), os.environ.get("PYTHONPATH"))))}
-    child = subprocess.Popen([sys.executable, str(CHILD), str(path)], stdout=subprocess.PIPE,
+    child = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, env=env, cwd=REPO)
     try:
         reported = -1
         for line in child.stdout:
             reported = int(line)
-            if reported >= 500:
+            if reported >= count:
                 break
-        assert reported >= 500, child.stderr.read().decode()
+        assert reported >= count, child.stderr.read().decode()
         child.send_signal(signal.SIGKILL)
     finally:
         child.kill()
@@ -677,6 +678,12 @@ def test_sigkill_while_writing_loses_no_appended_frame(tmp_path):
         child.stdout.close()
         child.stderr.close()
     assert child.returncode == -signal.SIGKILL
+    return reported
+
+
+def test_sigkill_while_writing_loses_no_appended_frame(tmp_path):
+    path = tmp_path / "killed.ktake"
+    reported = sigkill_child_after([str(CHILD), str(path)], 500)
     synthetic_frame = load_child().synthetic_frame
     with open_take(path) as take:
         assert take.frames >= reported + 1

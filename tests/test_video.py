@@ -4,10 +4,7 @@ reader's frame at a skeleton time (no drift over ten minutes)."""
 from __future__ import annotations
 
 import errno
-import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -24,9 +21,9 @@ from kinect.source import FrameSource, SourceState
 from kinect.take import open_take
 from kinect.video import VideoReader, VideoRecorder, video_path, video_paths
 from tests.test_replay import FPS, ONE_JOINT, make_motion
+from tests.test_take import sigkill_child_after
 from tests.video_fixtures import ImageFeed, code_image, image, read_code
 
-REPO = Path(__file__).resolve().parents[1]
 CHILD = Path(__file__).with_name("video_writer_child.py")
 CAMERA = CameraModel(160, 120, 1.0226, 0.7966, mirrored=True)
 
@@ -253,24 +250,7 @@ def load_child():
 @pytest.mark.parametrize("kind", [COLOR, DEPTH])
 def test_sigkill_while_recording_keeps_the_video_up_to_the_last_second(tmp_path, kind):
     take = tmp_path / "killed.ktake"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (
-        str(REPO), os.environ.get("PYTHONPATH"))))}
-    child = subprocess.Popen([sys.executable, str(CHILD), str(take), kind],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=REPO)
-    try:
-        reported = -1
-        for line in child.stdout:
-            reported = int(line)
-            if reported >= 150:
-                break
-        assert reported >= 150, child.stderr.read().decode()
-        child.send_signal(signal.SIGKILL)
-    finally:
-        child.kill()
-        child.wait(timeout=10)
-        child.stdout.close()
-        child.stderr.close()
-    assert child.returncode == -signal.SIGKILL
+    reported = sigkill_child_after([str(CHILD), str(take), kind], 150)
     frame_time_s = load_child().frame_time_s
     with VideoReader(video_path(take, kind)) as reader:
         # A second of frames (a keyframe's fragment or cluster) and the one the encoder holds.
